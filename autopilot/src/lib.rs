@@ -1,1 +1,5 @@
-//! placeholder
+//! The autopilot's pure core: controllers (LARS, RGTC), estimator, and the
+//! in-process closed loop that reproduces the paper's tables. The MAVLink shell
+//! lives beside it in the binary.
+
+pub mod control;

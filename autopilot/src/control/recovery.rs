@@ -1,0 +1,46 @@
+//! The failsafe attitude law the shell uses when a controller's `update` fails
+//! (state outside the chart, non-finite input): level the vehicle at its current
+//! heading with a geometric SO(3) PD law, which is defined on all of SO(3).
+
+use super::VehicleState;
+use qball::{so3, Airframe, Mat3, Vec3, Wrench, GRAVITY_MPS2};
+
+/// Thrust and torque that level the vehicle: torque −k_R e_R − k_Ω ω towards
+/// R_d = yaw rotation of the body x axis's heading, thrust m g · max(r33, 0) so an
+/// inverted vehicle does not drive itself into the floor.
+pub fn level_wrench(state: &VehicleState, airframe: &Airframe) -> Wrench {
+    // Gains of Table 2's attitude loop (K_R, K_Ω): known to be stable on this airframe.
+    const K_R: f64 = 5.3394;
+    const K_OMEGA: f64 = 0.7;
+    let r = &state.rot;
+    let finite = r.iter().all(|x| x.is_finite()) && state.rate_radps.iter().all(|x| x.is_finite());
+    if !finite {
+        return Wrench { thrust_n: airframe.mass_kg * GRAVITY_MPS2 * 0.8, torque_nm: Vec3::zeros() };
+    }
+    let heading = r[(1, 0)].atan2(r[(0, 0)]);
+    let heading = if heading.is_finite() { heading } else { 0.0 };
+    let rd: Mat3 = so3::exp(&Vec3::new(0.0, 0.0, heading));
+    let e_r = so3::vee(&(rd.transpose() * r - r.transpose() * rd)) * 0.5;
+    let torque_nm = -e_r * K_R - state.rate_radps * K_OMEGA;
+    Wrench {
+        thrust_n: airframe.mass_kg * GRAVITY_MPS2 * r[(2, 2)].max(0.0),
+        torque_nm,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rights_a_tilted_vehicle() {
+        let mut s = VehicleState::at_rest(Vec3::zeros());
+        s.rot = so3::exp(&Vec3::new(0.5, 0.0, 0.0));
+        let w = level_wrench(&s, &Airframe::default());
+        assert!(w.torque_nm.x < 0.0, "rolls back");
+        s.rot = so3::exp(&Vec3::new(3.0, 0.0, 0.0));
+        let w = level_wrench(&s, &Airframe::default());
+        assert_eq!(w.thrust_n, 0.0);
+        assert!(w.torque_nm.iter().all(|t| t.is_finite()));
+    }
+}
