@@ -2,4 +2,6 @@
 //! in-process closed loop that reproduces the paper's tables. The MAVLink shell
 //! lives beside it in the binary.
 
+pub mod analysis;
 pub mod control;
+pub mod estimator;
