@@ -9,3 +9,8 @@ pub use flat::{FlatOutput, Trajectory};
 pub use trajectory::{Circle, HeightCircle, Hold, Lissajous, TrajectorySpec, VerticalCircle};
 pub use transfer::{Transfer, TransferLimits};
 pub use validate::PlanError;
+pub mod plan;
+pub mod runner;
+
+pub use plan::{LandSpec, Phase, Plan, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
+pub use runner::{MissionCommand, MissionRunner, VehicleObs};

@@ -1,0 +1,280 @@
+//! The Appendix B mission as data.
+//!
+//! "The experiments consist of three phases. In the first phase, the quadrotor
+//! is commanded to hover at a height above the starting position, then
+//! commanded to move to a starting point at the same height. The second phase
+//! consists of trajectory tracking. During the third phase [...] a predicted
+//! position is calculated based on the quadrotor position and velocity at the
+//! end of the second phase and commanded as a set-point. The desired height is
+//! decreased in steps until the quadrotor can be powered down safely."
+//!
+//! [`Plan`] holds one spec per part: [`TakeoffSpec`] and [`TransferSpec`]
+//! (Appendix B phase 1), [`TrackSpec`] (phase 2), [`LandSpec`] (phase 3).
+//! [`crate::MissionRunner`] executes it. All heights are absolute world z
+//! (z up); the floor is where the vehicle starts (usually z = 0).
+
+use crate::trajectory::TrajectorySpec;
+use crate::transfer::TransferLimits;
+use crate::validate::{non_negative, positive, PlanError};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A whole mission plan. `track` is required; the other parts default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// Climb and hover above the start.
+    #[serde(default)]
+    pub takeoff: TakeoffSpec,
+    /// Move from the hover point to the trajectory's start.
+    #[serde(default)]
+    pub transfer: TransferSpec,
+    /// The trajectory to track.
+    pub track: TrackSpec,
+    /// Predicted-point, stepwise landing.
+    #[serde(default)]
+    pub land: LandSpec,
+}
+
+/// Appendix B phase 1a: "hover at a height above the starting position".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TakeoffSpec {
+    /// Hover height, m (world z). Default 1.0 (mid-height of a 2 m lab).
+    pub height_m: f64,
+    /// Peak climb speed of the smooth (quintic) climb, m/s. Default 0.5; the
+    /// climb takes T = 1.875·Δh/rate (3.75 s for the default 1 m climb)
+    /// with peak acceleration 5.77·Δh/T² (0.41 m/s²).
+    pub climb_rate_mps: f64,
+    /// Hover time once within tolerance, s. Default 3 (a few closed-loop time
+    /// constants, so the transfer starts from a settled hover).
+    pub hover_s: f64,
+    /// Hover counts once |p − p_hover| ≤ this, m. Default 0.05.
+    pub tolerance_m: f64,
+}
+
+impl Default for TakeoffSpec {
+    fn default() -> Self {
+        Self {
+            height_m: 1.0,
+            climb_rate_mps: 0.5,
+            hover_s: 3.0,
+            tolerance_m: 0.05,
+        }
+    }
+}
+
+/// How the set-point moves from the hover point to the trajectory start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransferMode {
+    /// Quintic transfer ending on the trajectory's start state (pos, vel, acc);
+    /// tracking starts the instant it ends. Default.
+    #[default]
+    Smooth,
+    /// As in the lab: jump the set-point to the trajectory's start point, hold
+    /// it `settle_s`, then start tracking (the velocity steps there).
+    Step,
+}
+
+/// Appendix B phase 1b: "move to a starting point at the same height".
+///
+/// The transfer ends at the trajectory's start state whatever its height: if
+/// that differs from the hover height the transfer climbs or descends too.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TransferSpec {
+    /// Smooth (default) or step.
+    pub mode: TransferMode,
+    /// Smooth-mode duration, s; `None` (default) picks it from the limits below.
+    pub duration_s: Option<f64>,
+    /// Step mode: hold of the start point before tracking, s. Default 2 (the
+    /// step response settles in about that for the paper's gains). Unused in
+    /// smooth mode.
+    pub settle_s: f64,
+    /// Smooth mode, automatic duration: peak speed, m/s. Default 0.5.
+    pub max_speed_mps: f64,
+    /// Smooth mode, automatic duration: peak acceleration, m/s². Default 0.5.
+    pub max_acc_mps2: f64,
+    /// Smooth mode, automatic duration: peak heading rate, rad/s. Default 0.5.
+    pub max_yaw_rate_radps: f64,
+    /// Smooth mode, automatic duration: shortest duration, s. Default 2.
+    pub min_duration_s: f64,
+}
+
+impl Default for TransferSpec {
+    fn default() -> Self {
+        let lim = TransferLimits::default();
+        Self {
+            mode: TransferMode::Smooth,
+            duration_s: None,
+            settle_s: 2.0,
+            max_speed_mps: lim.max_speed_mps,
+            max_acc_mps2: lim.max_acc_mps2,
+            max_yaw_rate_radps: lim.max_yaw_rate_radps,
+            min_duration_s: lim.min_duration_s,
+        }
+    }
+}
+
+impl TransferSpec {
+    /// The limits used for the automatic duration.
+    pub fn limits(&self) -> TransferLimits {
+        TransferLimits {
+            max_speed_mps: self.max_speed_mps,
+            max_acc_mps2: self.max_acc_mps2,
+            max_yaw_rate_radps: self.max_yaw_rate_radps,
+            min_duration_s: self.min_duration_s,
+        }
+    }
+}
+
+/// Appendix B phase 2: trajectory tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackSpec {
+    /// The trajectory, sampled at t − t_track_start.
+    pub trajectory: TrajectorySpec,
+    /// How long to track, s (> 0).
+    pub duration_s: f64,
+}
+
+/// Appendix B phase 3: predicted landing point, stepwise descent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LandSpec {
+    /// Landing point = p_xy + v_xy·prediction_s at the end of tracking, s.
+    /// Default 0.5: roughly the time the position loop takes to stop the
+    /// vehicle, so the set-point is about where it would come to rest.
+    pub prediction_s: f64,
+    /// Height decrement per step, m. Default 0.1.
+    pub step_m: f64,
+    /// Time between steps, s. Default 1.0 (lets each step settle; 0.1 m/s mean).
+    pub step_interval_s: f64,
+    /// Last height set-point, m (world z). Default 0 (the floor).
+    pub final_height_m: f64,
+    /// With the set-point at `final_height_m`, motors go off once z is below
+    /// this, m. Default 0.02 (on the floor, allowing for estimate noise).
+    pub motors_off_height_m: f64,
+}
+
+impl Default for LandSpec {
+    fn default() -> Self {
+        Self {
+            prediction_s: 0.5,
+            step_m: 0.1,
+            step_interval_s: 1.0,
+            final_height_m: 0.0,
+            motors_off_height_m: 0.02,
+        }
+    }
+}
+
+impl Plan {
+    /// Check every value; `start_m` is where the vehicle sits. Errors name the
+    /// key as in a mission file (`plan.track.duration_s`).
+    pub fn validate(&self, start_m: &Vector3<f64>) -> Result<(), PlanError> {
+        for (i, x) in start_m.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(PlanError::new(
+                    format!("start_m[{i}]"),
+                    "must be finite",
+                    *x,
+                ));
+            }
+        }
+        let t = &self.takeoff;
+        non_negative("plan.takeoff.height_m", t.height_m)?;
+        if t.height_m <= start_m.z {
+            return Err(PlanError::new(
+                "plan.takeoff.height_m",
+                "must be above the start height start_m[2]",
+                t.height_m,
+            ));
+        }
+        positive("plan.takeoff.climb_rate_mps", t.climb_rate_mps)?;
+        non_negative("plan.takeoff.hover_s", t.hover_s)?;
+        positive("plan.takeoff.tolerance_m", t.tolerance_m)?;
+
+        let tr = &self.transfer;
+        if let Some(d) = tr.duration_s {
+            positive("plan.transfer.duration_s", d)?;
+        }
+        non_negative("plan.transfer.settle_s", tr.settle_s)?;
+        positive("plan.transfer.max_speed_mps", tr.max_speed_mps)?;
+        positive("plan.transfer.max_acc_mps2", tr.max_acc_mps2)?;
+        positive("plan.transfer.max_yaw_rate_radps", tr.max_yaw_rate_radps)?;
+        positive("plan.transfer.min_duration_s", tr.min_duration_s)?;
+
+        positive("plan.track.duration_s", self.track.duration_s)?;
+        self.track.trajectory.validate("plan.track.trajectory")?;
+        if !crate::flat::Trajectory::sample(&self.track.trajectory, 0.0).is_finite() {
+            return Err(PlanError::new(
+                "plan.track.trajectory",
+                "start state must be finite",
+                f64::NAN,
+            ));
+        }
+
+        let l = &self.land;
+        non_negative("plan.land.prediction_s", l.prediction_s)?;
+        positive("plan.land.step_m", l.step_m)?;
+        positive("plan.land.step_interval_s", l.step_interval_s)?;
+        non_negative("plan.land.final_height_m", l.final_height_m)?;
+        non_negative("plan.land.motors_off_height_m", l.motors_off_height_m)?;
+        if l.motors_off_height_m <= l.final_height_m {
+            // Otherwise a vehicle resting at the final set-point would never
+            // satisfy z < motors_off_height_m and only `landed` could end it.
+            return Err(PlanError::new(
+                "plan.land.motors_off_height_m",
+                "must be > plan.land.final_height_m",
+                l.motors_off_height_m,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Where the mission is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Phase {
+    /// Climb and hover (Appendix B phase 1).
+    Takeoff,
+    /// Move to the trajectory start (Appendix B phase 1).
+    Transfer,
+    /// Track the trajectory (Appendix B phase 2).
+    Track,
+    /// Predicted point, stepwise descent (Appendix B phase 3).
+    Land,
+    /// Motors off, set-point held (end of Appendix B phase 3).
+    Done,
+}
+
+impl Phase {
+    /// The phase number used in Appendix B: 1, 1, 2, 3, 3.
+    pub fn appendix_b_phase(&self) -> u8 {
+        match self {
+            Self::Takeoff | Self::Transfer => 1,
+            Self::Track => 2,
+            Self::Land | Self::Done => 3,
+        }
+    }
+
+    /// Lower-case name, as displayed.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Takeoff => "takeoff",
+            Self::Transfer => "transfer",
+            Self::Track => "track",
+            Self::Land => "land",
+            Self::Done => "done",
+        }
+    }
+}
+
+impl fmt::Display for Phase {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}

@@ -1,0 +1,855 @@
+//! The Appendix B mission as a pure state machine.
+//!
+//! [`MissionRunner::update`] takes the mission time and what the vehicle
+//! reports, and returns the set-point, the phase and whether the motors may
+//! run. No clocks, no I/O: the caller owns time.
+//!
+//! Phases (Appendix B numbering in brackets):
+//! - **Takeoff** [1]: a rest-to-rest quintic climb from the start to
+//!   (start_x, start_y, `height_m`), peak speed `climb_rate_mps`, then a hold
+//!   of that hover point. The hover clock starts at the first update after
+//!   the climb at which |p − p_hover| ≤ `tolerance_m` (from `obs.pos_m`) and is
+//!   not reset afterwards; a vehicle that never gets within tolerance stays in
+//!   Takeoff (the safe outcome).
+//! - **Transfer** [1]: from the hover point to the trajectory's start state.
+//!   Smooth: a [`Transfer`] quintic ending on the start position, velocity and
+//!   acceleration (a moving trajectory cannot be "held" at its start), then
+//!   Track begins at once. Step (the lab's way): the set-point jumps to the
+//!   start point and holds it `settle_s`, then Track begins (with a velocity
+//!   step if the trajectory moves). The heading turns the short way, so the
+//!   transfer's first heading may differ from the hover heading by a multiple
+//!   of 2π (same physical heading).
+//! - **Track** [2]: `trajectory.sample(t − t_track_start)` for `duration_s`.
+//! - **Land** [3]: at the first update in Land the landing point is fixed from
+//!   the observation, (p_x + v_x·T_p, p_y + v_y·T_p, p_z) with T_p =
+//!   `prediction_s` ("a predicted position is calculated based on the
+//!   quadrotor position and velocity at the end of the second phase and
+//!   commanded as a set-point"). If the observation is not finite the last
+//!   commanded state is used instead. The set-point is held at that xy while
+//!   its height drops by `step_m` every `step_interval_s` ("the desired height
+//!   is decreased in steps") down to `final_height_m`. This set-point jumps by
+//!   |v_xy|·T_p at the Track → Land switch: that is the paper's scheme.
+//! - **Done** [3]: entered when `obs.landed`, or when the height set-point has
+//!   reached `final_height_m` and `obs.pos_m.z < motors_off_height_m`. Motors
+//!   off, last set-point held.
+//!
+//! Phase changes happen inside `update` at the planned instants (hover end,
+//! transfer end, track end are computed, not rounded to the update grid), and
+//! one update can pass through several phases if time jumps. Times that go
+//! backwards or are not finite are replaced by the last good time.
+
+use crate::flat::{FlatOutput, Trajectory};
+use crate::plan::{Phase, Plan, TransferMode};
+use crate::transfer::{Transfer, QUINTIC_PEAK_SPEED};
+use crate::validate::PlanError;
+use nalgebra::Vector3;
+
+/// What the vehicle reports at an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleObs {
+    /// Estimated position, m (world, z up).
+    pub pos_m: Vector3<f64>,
+    /// Estimated velocity, m/s.
+    pub vel_mps: Vector3<f64>,
+    /// Touch-down detected (used in Land only).
+    pub landed: bool,
+}
+
+/// What the mission commands at an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionCommand {
+    /// Reference with feed-forward derivatives.
+    pub setpoint: FlatOutput,
+    /// Phase after this update.
+    pub phase: Phase,
+    /// False once Done.
+    pub motors_on: bool,
+    /// The landing point, once fixed (Land and Done).
+    pub landing_point_m: Option<Vector3<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum State {
+    Takeoff {
+        hover_since_s: Option<f64>,
+    },
+    Transfer {
+        since_s: f64,
+    },
+    Track {
+        since_s: f64,
+    },
+    Land {
+        since_s: f64,
+        point_m: Vector3<f64>,
+        yaw_rad: f64,
+    },
+    Done {
+        setpoint: FlatOutput,
+        point_m: Vector3<f64>,
+    },
+}
+
+/// Runs a [`Plan`]; see the module docs.
+#[derive(Debug, Clone)]
+pub struct MissionRunner {
+    plan: Plan,
+    climb: Transfer,
+    transfer: Option<Transfer>,
+    track_start: FlatOutput,
+    state: State,
+    last_t_s: f64,
+}
+
+/// Most phase changes one update can make (Takeoff hover start, Transfer,
+/// Track, Land, Done): bounds the loop in `update`.
+const MAX_TRANSITIONS_PER_UPDATE: usize = 6;
+
+fn prefixed(e: PlanError) -> PlanError {
+    PlanError {
+        key: format!("plan.{}", e.key),
+        ..e
+    }
+}
+
+impl MissionRunner {
+    /// A runner for `plan`, the vehicle sitting at `start_pos_m` with heading
+    /// `start_yaw_rad`. Validates the plan ([`Plan::validate`]).
+    pub fn new(
+        plan: Plan,
+        start_pos_m: Vector3<f64>,
+        start_yaw_rad: f64,
+    ) -> Result<Self, PlanError> {
+        plan.validate(&start_pos_m)?;
+        if !start_yaw_rad.is_finite() {
+            return Err(PlanError::new(
+                "start_yaw_rad",
+                "must be finite",
+                start_yaw_rad,
+            ));
+        }
+        let start = FlatOutput::hold(start_pos_m, start_yaw_rad);
+        let hover = FlatOutput::hold(
+            Vector3::new(start_pos_m.x, start_pos_m.y, plan.takeoff.height_m),
+            start_yaw_rad,
+        );
+        // Peak speed of a rest-to-rest quintic is 1.875·Δh/T (transfer docs).
+        let climb_s = QUINTIC_PEAK_SPEED * (plan.takeoff.height_m - start_pos_m.z)
+            / plan.takeoff.climb_rate_mps;
+        let climb = Transfer::new(&start, &hover, climb_s).map_err(|e| PlanError {
+            key: "plan.takeoff.climb_rate_mps".into(),
+            ..e
+        })?;
+        let track_start = plan.track.trajectory.start();
+        let transfer = match plan.transfer.mode {
+            TransferMode::Step => None,
+            TransferMode::Smooth => Some(
+                match plan.transfer.duration_s {
+                    Some(d) => Transfer::new(&hover, &track_start, d),
+                    None => Transfer::with_limits(&hover, &track_start, &plan.transfer.limits()),
+                }
+                .map_err(prefixed)?,
+            ),
+        };
+        Ok(Self {
+            plan,
+            climb,
+            transfer,
+            track_start,
+            state: State::Takeoff {
+                hover_since_s: None,
+            },
+            last_t_s: 0.0,
+        })
+    }
+
+    /// Advance to mission time `t_s` (s since start, non-decreasing) given
+    /// the observation, and return the command.
+    pub fn update(&mut self, t_s: f64, obs: &VehicleObs) -> MissionCommand {
+        let t = if t_s.is_finite() && t_s > self.last_t_s {
+            t_s
+        } else {
+            self.last_t_s
+        };
+        self.last_t_s = t;
+        for _ in 0..MAX_TRANSITIONS_PER_UPDATE {
+            match self.next_state(t, obs) {
+                Some(s) => self.state = s,
+                None => break,
+            }
+        }
+        MissionCommand {
+            setpoint: self.setpoint_in(&self.state, t),
+            phase: self.phase(),
+            motors_on: !matches!(self.state, State::Done { .. }),
+            landing_point_m: self.landing_point_m(),
+        }
+    }
+
+    /// Current phase.
+    pub fn phase(&self) -> Phase {
+        match self.state {
+            State::Takeoff { .. } => Phase::Takeoff,
+            State::Transfer { .. } => Phase::Transfer,
+            State::Track { .. } => Phase::Track,
+            State::Land { .. } => Phase::Land,
+            State::Done { .. } => Phase::Done,
+        }
+    }
+
+    /// The landing point, fixed at the first update in Land.
+    pub fn landing_point_m(&self) -> Option<Vector3<f64>> {
+        match self.state {
+            State::Land { point_m, .. } | State::Done { point_m, .. } => Some(point_m),
+            _ => None,
+        }
+    }
+
+    /// The plan being run.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Duration of the takeoff climb (before the hover), s.
+    pub fn climb_duration_s(&self) -> f64 {
+        self.climb.duration_s()
+    }
+
+    /// Duration of the Transfer phase, s: the quintic's in smooth mode,
+    /// `settle_s` in step mode.
+    pub fn transfer_duration_s(&self) -> f64 {
+        match &self.transfer {
+            Some(tr) => tr.duration_s(),
+            None => self.plan.transfer.settle_s,
+        }
+    }
+
+    /// The trajectory's start state (where Transfer ends).
+    pub fn track_start(&self) -> FlatOutput {
+        self.track_start
+    }
+
+    /// The state after `self.state` at time `t`, if it changes.
+    fn next_state(&self, t: f64, obs: &VehicleObs) -> Option<State> {
+        let plan = &self.plan;
+        match self.state {
+            State::Takeoff {
+                hover_since_s: None,
+            } => {
+                let hover = self.climb.end().pos_m;
+                let within = (obs.pos_m - hover).norm() <= plan.takeoff.tolerance_m;
+                (t >= self.climb.duration_s() && within).then_some(State::Takeoff {
+                    hover_since_s: Some(t),
+                })
+            }
+            State::Takeoff {
+                hover_since_s: Some(h),
+            } => {
+                let end = h + plan.takeoff.hover_s;
+                (t >= end).then_some(State::Transfer { since_s: end })
+            }
+            State::Transfer { since_s } => {
+                let end = since_s + self.transfer_duration_s();
+                (t >= end).then_some(State::Track { since_s: end })
+            }
+            State::Track { since_s } => {
+                if t < since_s + plan.track.duration_s {
+                    return None;
+                }
+                let last = plan.track.trajectory.sample(plan.track.duration_s);
+                Some(State::Land {
+                    since_s: t,
+                    point_m: self.landing_point(obs, &last),
+                    yaw_rad: last.yaw_rad,
+                })
+            }
+            State::Land {
+                since_s, point_m, ..
+            } => {
+                let (_, at_final) = self.land_height(since_s, point_m.z, t);
+                let low = at_final && obs.pos_m.z < plan.land.motors_off_height_m;
+                (obs.landed || low).then(|| State::Done {
+                    setpoint: self.setpoint_in(&self.state, t),
+                    point_m,
+                })
+            }
+            State::Done { .. } => None,
+        }
+    }
+
+    /// (p_xy + v_xy·T_p, p_z) from `obs`, or from the last commanded state
+    /// `last` if the observation (or the result) is not finite. The height is
+    /// raised to `final_height_m` if below it.
+    fn landing_point(&self, obs: &VehicleObs, last: &FlatOutput) -> Vector3<f64> {
+        let tp = self.plan.land.prediction_s;
+        let predict = |p: &Vector3<f64>, v: &Vector3<f64>| {
+            Vector3::new(
+                p.x + v.x * tp,
+                p.y + v.y * tp,
+                p.z.max(self.plan.land.final_height_m),
+            )
+        };
+        let from_obs = predict(&obs.pos_m, &obs.vel_mps);
+        if from_obs.iter().all(|x| x.is_finite()) {
+            from_obs
+        } else {
+            predict(&last.pos_m, &last.vel_mps)
+        }
+    }
+
+    /// Height set-point in Land and whether it has reached the final height:
+    /// z = max(z₀ − k·step, z_final), k = ⌊(t − t_land)/interval⌋.
+    fn land_height(&self, since_s: f64, start_height_m: f64, t: f64) -> (f64, bool) {
+        let l = &self.plan.land;
+        let k = ((t - since_s) / l.step_interval_s).floor().max(0.0);
+        let z = start_height_m - k * l.step_m;
+        (z.max(l.final_height_m), z <= l.final_height_m)
+    }
+
+    /// The set-point of `state` at time `t`.
+    fn setpoint_in(&self, state: &State, t: f64) -> FlatOutput {
+        match *state {
+            State::Takeoff { .. } => self.climb.sample(t),
+            State::Transfer { since_s } => match &self.transfer {
+                Some(tr) => tr.sample(t - since_s),
+                None => FlatOutput::hold(self.track_start.pos_m, self.track_start.yaw_rad),
+            },
+            State::Track { since_s } => self.plan.track.trajectory.sample(t - since_s),
+            State::Land {
+                since_s,
+                point_m,
+                yaw_rad,
+            } => {
+                let (z, _) = self.land_height(since_s, point_m.z, t);
+                FlatOutput::hold(Vector3::new(point_m.x, point_m.y, z), yaw_rad)
+            }
+            State::Done { setpoint, .. } => setpoint,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{LandSpec, TakeoffSpec, TrackSpec, TransferSpec};
+    use crate::trajectory::{Circle, Hold, Lissajous, TrajectorySpec};
+    use proptest::prelude::*;
+
+    /// Update period of the synthetic loop, s.
+    const DT_S: f64 = 0.01;
+
+    fn circle_plan() -> Plan {
+        Plan {
+            takeoff: TakeoffSpec::default(),
+            transfer: TransferSpec::default(),
+            track: TrackSpec {
+                trajectory: TrajectorySpec::Circle(Circle {
+                    yaw_rate_radps: 0.1,
+                    ..Circle::table6()
+                }),
+                duration_s: 20.0,
+            },
+            land: LandSpec::default(),
+        }
+    }
+
+    /// An observation that is exactly the previous set-point; touch-down when
+    /// the set-point is on the floor (z ≤ 1e-9 m).
+    fn follow(sp: &FlatOutput) -> VehicleObs {
+        VehicleObs {
+            pos_m: sp.pos_m,
+            vel_mps: sp.vel_mps,
+            landed: sp.pos_m.z <= 1e-9,
+        }
+    }
+
+    struct Run {
+        cmds: Vec<(f64, MissionCommand)>,
+        /// (time, old state, new state) for each change of phase.
+        changes: Vec<(f64, State, State)>,
+        runner: MissionRunner,
+    }
+
+    fn run_following(plan: Plan, start: Vector3<f64>, t_end_s: f64) -> Run {
+        let mut runner = MissionRunner::new(plan, start, 0.0).expect("valid plan");
+        let mut obs = VehicleObs {
+            pos_m: start,
+            vel_mps: Vector3::zeros(),
+            landed: true,
+        };
+        let mut cmds = Vec::new();
+        let mut changes = Vec::new();
+        let n = (t_end_s / DT_S).round() as usize;
+        for i in 0..=n {
+            let t = i as f64 * DT_S;
+            let before = runner.state;
+            let cmd = runner.update(t, &obs);
+            if runner.phase()
+                != cmds
+                    .last()
+                    .map_or(Phase::Takeoff, |c: &(f64, MissionCommand)| c.1.phase)
+            {
+                changes.push((t, before, runner.state));
+            }
+            obs = follow(&cmd.setpoint);
+            cmds.push((t, cmd));
+            if cmd.phase == Phase::Done {
+                break;
+            }
+        }
+        Run {
+            cmds,
+            changes,
+            runner,
+        }
+    }
+
+    fn first_time(run: &Run, phase: Phase) -> f64 {
+        run.cmds
+            .iter()
+            .find(|(_, c)| c.phase == phase)
+            .map(|(t, _)| *t)
+            .expect("phase reached")
+    }
+
+    #[test]
+    fn phases_in_order_with_expected_durations() {
+        let run = run_following(circle_plan(), Vector3::zeros(), 200.0);
+        let order: Vec<Phase> = run
+            .changes
+            .iter()
+            .map(|c| c.2)
+            .map(|s| match s {
+                State::Takeoff { .. } => Phase::Takeoff,
+                State::Transfer { .. } => Phase::Transfer,
+                State::Track { .. } => Phase::Track,
+                State::Land { .. } => Phase::Land,
+                State::Done { .. } => Phase::Done,
+            })
+            .collect();
+        assert_eq!(
+            order,
+            vec![Phase::Transfer, Phase::Track, Phase::Land, Phase::Done]
+        );
+        let r = &run.runner;
+        // Climb: 1.875 · 1 m / 0.5 m/s = 3.75 s.
+        assert!((r.climb_duration_s() - 3.75).abs() < 1e-12);
+        // Phase changes land on the first update at or after the planned
+        // instant; the hover clock itself starts on an update: ≤ 2 DT total.
+        let t_transfer = first_time(&run, Phase::Transfer);
+        assert!(
+            (t_transfer - (3.75 + 3.0)).abs() <= 2.0 * DT_S + 1e-9,
+            "{t_transfer}"
+        );
+        let t_track = first_time(&run, Phase::Track);
+        let d_transfer = r.transfer_duration_s();
+        assert!(
+            (t_track - t_transfer - d_transfer).abs() <= 2.0 * DT_S + 1e-9,
+            "{t_track} {d_transfer}"
+        );
+        let t_land = first_time(&run, Phase::Land);
+        assert!((t_land - t_track - 20.0).abs() <= 2.0 * DT_S + 1e-9);
+        // Descent from 0.5 m in 0.1 m steps each 1 s: at the final height 0 m
+        // after 5 s, Done on the next update (the follower lags one update).
+        let t_done = first_time(&run, Phase::Done);
+        assert!(
+            (t_done - t_land - 5.0).abs() <= 2.0 * DT_S + 1e-9,
+            "{}",
+            t_done - t_land
+        );
+        // Appendix B numbering.
+        let nums: Vec<u8> = [
+            Phase::Takeoff,
+            Phase::Transfer,
+            Phase::Track,
+            Phase::Land,
+            Phase::Done,
+        ]
+        .iter()
+        .map(|p| p.appendix_b_phase())
+        .collect();
+        assert_eq!(nums, vec![1, 1, 2, 3, 3]);
+        assert_eq!(Phase::Track.to_string(), "track");
+    }
+
+    #[test]
+    fn setpoint_continuous_across_phase_changes_in_smooth_mode() {
+        for plan in [circle_plan(), lissajous_plan()] {
+            let run = run_following(plan, Vector3::new(0.2, -0.1, 0.0), 200.0);
+            assert_eq!(run.changes.len(), 4);
+            let r = &run.runner;
+            for (t, old, new) in &run.changes {
+                let switch_s = match *new {
+                    State::Transfer { since_s } | State::Track { since_s } => since_s,
+                    _ => *t,
+                };
+                match new {
+                    State::Transfer { .. } | State::Track { .. } => {
+                        // Left limit (1e-10 s before; |v| ≤ 1.1 m/s moves it
+                        // ≤ 1.1e-10 m) against the new segment's start.
+                        let left = r.setpoint_in(old, switch_s - 1e-10);
+                        let right = r.setpoint_in(new, switch_s);
+                        let jump = (right.pos_m - left.pos_m).norm();
+                        assert!(jump < 1e-9, "{:?} → {:?}: jump {jump:e}", old, new);
+                        let dv = (right.vel_mps - left.vel_mps).norm();
+                        // Velocity too is continuous (C² quintic); |a| ≤ 1 m/s².
+                        assert!(dv < 1e-9, "velocity jump {dv:e}");
+                        let da = (right.acc_mps2 - left.acc_mps2).norm();
+                        // Acceleration: |jerk| ≤ 1 m/s³ over 1e-10 s.
+                        assert!(da < 1e-9, "acceleration jump {da:e}");
+                        let dyaw = (right.yaw_rad - left.yaw_rad).abs();
+                        assert!(dyaw < 1e-9, "yaw jump {dyaw:e}");
+                    }
+                    State::Land { point_m, .. } => {
+                        // The paper's scheme jumps by v_xy·T_p (0.5 s): check
+                        // exactly that, against the last tracked state.
+                        let (_, last_track) = run
+                            .cmds
+                            .iter()
+                            .rev()
+                            .find(|(_, c)| c.phase == Phase::Track)
+                            .expect("tracked");
+                        let want = last_track.setpoint.pos_m + last_track.setpoint.vel_mps * 0.5;
+                        assert!((point_m.xy() - want.xy()).norm() < 1e-9);
+                        assert!((point_m.z - last_track.setpoint.pos_m.z).abs() < 1e-12);
+                    }
+                    State::Done { setpoint, .. } => {
+                        let left = r.setpoint_in(old, *t);
+                        assert!((setpoint.pos_m - left.pos_m).norm() < 1e-12);
+                    }
+                    State::Takeoff { .. } => unreachable!("no change back to takeoff"),
+                }
+            }
+        }
+    }
+
+    fn lissajous_plan() -> Plan {
+        Plan {
+            track: TrackSpec {
+                trajectory: TrajectorySpec::Lissajous(Lissajous {
+                    yaw_rate_radps: -0.2,
+                    ..Lissajous::default()
+                }),
+                duration_s: 21.0,
+            },
+            ..circle_plan()
+        }
+    }
+
+    #[test]
+    fn public_setpoint_has_no_large_steps_in_smooth_mode() {
+        // Between consecutive updates the set-point moves ≤ v_max·DT; v_max is
+        // 1 m/s (Table 6 circle) and the transfer is limited to 0.5 m/s, so
+        // 1.1·DT bounds every step except the Track → Land prediction jump.
+        let run = run_following(circle_plan(), Vector3::zeros(), 200.0);
+        for w in run.cmds.windows(2) {
+            let (a, b) = (&w[0].1, &w[1].1);
+            if a.phase == Phase::Track && b.phase == Phase::Land {
+                continue;
+            }
+            let d = (b.setpoint.pos_m - a.setpoint.pos_m).norm();
+            let step = if b.phase == Phase::Land {
+                0.1 + 1e-12
+            } else {
+                1.1 * DT_S
+            };
+            assert!(d <= step, "{:?} → {:?}: {d}", a.phase, b.phase);
+        }
+    }
+
+    /// Drive `runner` with follow obs until it reaches `phase`; returns the time.
+    fn drive_until(
+        runner: &mut MissionRunner,
+        phase: Phase,
+        start: Vector3<f64>,
+    ) -> (f64, FlatOutput) {
+        let mut obs = VehicleObs {
+            pos_m: start,
+            vel_mps: Vector3::zeros(),
+            landed: true,
+        };
+        let mut last = FlatOutput::hold(start, 0.0);
+        for i in 0..100_000 {
+            let t = i as f64 * DT_S;
+            if runner.phase() == phase {
+                return (t, last);
+            }
+            let c = runner.update(t, &obs);
+            last = c.setpoint;
+            obs = follow(&c.setpoint);
+            obs.landed = false;
+        }
+        panic!("phase {phase} not reached");
+    }
+
+    #[test]
+    fn landing_point_is_predicted_and_height_steps_down() {
+        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        let (t0, _) = drive_until(&mut r, Phase::Track, Vector3::zeros());
+        // Skip to the end of tracking with a hand-made observation.
+        let obs = VehicleObs {
+            pos_m: Vector3::new(0.3, -0.2, 0.93),
+            vel_mps: Vector3::new(0.4, 0.1, -0.05),
+            landed: false,
+        };
+        let t_land = t0 + 20.0 + 0.005;
+        let c = r.update(t_land, &obs);
+        assert_eq!(c.phase, Phase::Land);
+        // (0.3 + 0.4·0.5, −0.2 + 0.1·0.5, 0.93): only rounding of two products.
+        let want = Vector3::new(0.5, -0.15, 0.93);
+        let lp = c.landing_point_m.expect("fixed");
+        assert!((lp - want).norm() < 1e-12, "{lp:?}");
+        assert!((c.setpoint.pos_m - want).norm() < 1e-12);
+        // Hold at 0.93 − k·0.1 for k = 0..9, then 0 (final); later obs must not
+        // move the landing point.
+        let hovering = VehicleObs {
+            pos_m: Vector3::new(1.0, 1.0, 0.5),
+            vel_mps: Vector3::new(1.0, 1.0, 0.0),
+            landed: false,
+        };
+        for k in 0..12 {
+            let t = t_land + k as f64 * 1.0 + 0.5;
+            let c = r.update(t, &hovering);
+            assert_eq!(c.phase, Phase::Land, "k = {k}");
+            assert!(c.motors_on);
+            let z_want = (0.93 - k as f64 * 0.1).max(0.0);
+            assert!(
+                (c.setpoint.pos_m.z - z_want).abs() < 1e-12,
+                "k={k}: {}",
+                c.setpoint.pos_m.z
+            );
+            assert!((c.setpoint.pos_m.xy() - want.xy()).norm() < 1e-12);
+            assert_eq!(r.landing_point_m(), Some(lp));
+            // Set-point is a pure hold: no feed-forward while landing.
+            assert_eq!(c.setpoint.vel_mps.norm(), 0.0);
+        }
+        // Steps occur at multiples of the interval: just before 1 s, still z₀.
+        let mut r2 = r.clone();
+        r2.state = State::Land {
+            since_s: 100.0,
+            point_m: want,
+            yaw_rad: 0.0,
+        };
+        r2.last_t_s = 100.0;
+        assert!((r2.update(100.999, &hovering).setpoint.pos_m.z - 0.93).abs() < 1e-12);
+        assert!((r2.update(101.0, &hovering).setpoint.pos_m.z - 0.83).abs() < 1e-12);
+    }
+
+    #[test]
+    fn motors_off_only_after_landed_or_low_at_final_height() {
+        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        // On the floor and `landed` during takeoff: motors stay on.
+        let floor = VehicleObs {
+            pos_m: Vector3::zeros(),
+            vel_mps: Vector3::zeros(),
+            landed: true,
+        };
+        for i in 0..100 {
+            let c = r.update(i as f64 * 0.1, &floor);
+            assert!(c.motors_on);
+            assert_eq!(c.phase, Phase::Takeoff);
+        }
+        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        let (t0, _) = drive_until(&mut r, Phase::Track, Vector3::zeros());
+        let high = VehicleObs {
+            pos_m: Vector3::new(0.0, 0.0, 0.5),
+            vel_mps: Vector3::zeros(),
+            landed: false,
+        };
+        let t_land = t0 + 20.0;
+        assert_eq!(r.update(t_land, &high).phase, Phase::Land);
+        // Below motors_off_height but the set-point is not yet final: on.
+        let low = VehicleObs {
+            pos_m: Vector3::new(0.0, 0.0, 0.01),
+            ..high
+        };
+        let c = r.update(t_land + 2.5, &low);
+        assert!(c.motors_on && c.phase == Phase::Land);
+        // Set-point final (after 5 steps) but vehicle still at 0.5 m: on.
+        let c = r.update(t_land + 10.0, &high);
+        assert!(c.motors_on && c.phase == Phase::Land);
+        assert_eq!(c.setpoint.pos_m.z, 0.0);
+        // Touch-down reported: off, Done, set-point held.
+        let c = r.update(
+            t_land + 10.1,
+            &VehicleObs {
+                landed: true,
+                ..high
+            },
+        );
+        assert!(!c.motors_on);
+        assert_eq!(c.phase, Phase::Done);
+        let c2 = r.update(t_land + 50.0, &high);
+        assert!(!c2.motors_on);
+        assert_eq!(c2.setpoint, c.setpoint);
+
+        // Alternative: low at final height without the flag.
+        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        let (t0, _) = drive_until(&mut r, Phase::Track, Vector3::zeros());
+        r.update(t0 + 20.0, &high);
+        let c = r.update(t0 + 30.0, &low);
+        assert!(!c.motors_on && c.phase == Phase::Done);
+    }
+
+    #[test]
+    fn step_mode_jumps_then_holds_start_for_settle() {
+        let mut plan = circle_plan();
+        plan.transfer.mode = TransferMode::Step;
+        plan.transfer.settle_s = 2.0;
+        let run = run_following(plan, Vector3::zeros(), 200.0);
+        let t_tr = first_time(&run, Phase::Transfer);
+        let t_track = first_time(&run, Phase::Track);
+        // Transfer lasts settle_s, to the update grid.
+        assert!((t_track - t_tr - 2.0).abs() <= 2.0 * DT_S + 1e-9);
+        for (_, c) in run.cmds.iter().filter(|(_, c)| c.phase == Phase::Transfer) {
+            // Table 6 start (1.4, 0, 0.5), held with zero derivatives.
+            assert!((c.setpoint.pos_m - Vector3::new(1.4, 0.0, 0.5)).norm() < 1e-12);
+            assert_eq!(c.setpoint.vel_mps.norm(), 0.0);
+        }
+        assert_eq!(run.changes.len(), 4);
+    }
+
+    #[test]
+    fn hover_waits_for_tolerance() {
+        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        // Vehicle stuck 0.1 m below the hover point (> 0.05 m tolerance).
+        let stuck = VehicleObs {
+            pos_m: Vector3::new(0.0, 0.0, 0.9),
+            vel_mps: Vector3::zeros(),
+            landed: false,
+        };
+        for i in 0..600 {
+            assert_eq!(r.update(i as f64 * 0.1, &stuck).phase, Phase::Takeoff);
+        }
+        // Gets there at t = 60 s: transfer starts hover_s = 3 s later exactly.
+        let ok = VehicleObs {
+            pos_m: Vector3::new(0.0, 0.0, 0.97),
+            ..stuck
+        };
+        assert_eq!(r.update(60.0, &ok).phase, Phase::Takeoff);
+        assert_eq!(r.update(62.99, &ok).phase, Phase::Takeoff);
+        assert_eq!(r.update(63.0, &ok).phase, Phase::Transfer);
+        assert!(matches!(r.state, State::Transfer { since_s } if (since_s - 63.0).abs() < 1e-12));
+    }
+
+    #[test]
+    fn hold_trajectory_plan_runs() {
+        let plan = Plan {
+            takeoff: TakeoffSpec {
+                height_m: 0.5,
+                ..TakeoffSpec::default()
+            },
+            track: TrackSpec {
+                trajectory: TrajectorySpec::Hold(Hold {
+                    pos_m: [0.4, 0.0, 0.5],
+                    yaw_rad: 0.0,
+                }),
+                duration_s: 20.0,
+            },
+            ..circle_plan()
+        };
+        let run = run_following(plan, Vector3::zeros(), 200.0);
+        let track: Vec<_> = run
+            .cmds
+            .iter()
+            .filter(|(_, c)| c.phase == Phase::Track)
+            .collect();
+        // 20 s at 0.01 s: 2000 updates ± 1.
+        assert!((track.len() as i64 - 2000).abs() <= 1);
+        for (_, c) in track {
+            assert!((c.setpoint.pos_m - Vector3::new(0.4, 0.0, 0.5)).norm() < 1e-12);
+        }
+        // Transfer of 0.4 m: T = max(2 s, 1.875·0.4/0.5 = 1.5, √(5.77·0.4/0.5) = 2.15) = 2.15 s.
+        let want = (5.773_502_691_896_258f64 * 0.4 / 0.5).sqrt();
+        assert!((run.runner.transfer_duration_s() - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_plans_name_the_key() {
+        let mut p = circle_plan();
+        p.track.duration_s = -1.0;
+        let e = MissionRunner::new(p, Vector3::zeros(), 0.0).expect_err("invalid");
+        assert_eq!(e.key, "plan.track.duration_s");
+        assert_eq!(
+            e.to_string(),
+            "plan.track.duration_s: must be > 0 and finite (got -1)"
+        );
+
+        let e = MissionRunner::new(circle_plan(), Vector3::new(0.0, 0.0, 1.2), 0.0)
+            .expect_err("invalid");
+        assert_eq!(e.key, "plan.takeoff.height_m");
+
+        let mut p = circle_plan();
+        p.land.motors_off_height_m = 0.0;
+        let e = MissionRunner::new(p, Vector3::zeros(), 0.0).expect_err("invalid");
+        assert_eq!(e.key, "plan.land.motors_off_height_m");
+
+        let mut p = circle_plan();
+        p.transfer.duration_s = Some(f64::NAN);
+        let e = MissionRunner::new(p, Vector3::zeros(), 0.0).expect_err("invalid");
+        assert_eq!(e.key, "plan.transfer.duration_s");
+
+        let mut p = circle_plan();
+        if let TrajectorySpec::Circle(c) = &mut p.track.trajectory {
+            c.radius_m = -0.5;
+        }
+        let e = MissionRunner::new(p, Vector3::zeros(), 0.0).expect_err("invalid");
+        assert_eq!(e.key, "plan.track.trajectory.radius_m");
+
+        let e = MissionRunner::new(circle_plan(), Vector3::zeros(), f64::INFINITY)
+            .expect_err("invalid");
+        assert_eq!(e.key, "start_yaw_rad");
+    }
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => -5.0f64..5.0,
+            1 => prop::num::f64::ANY,
+        ]
+    }
+
+    fn any_obs() -> impl Strategy<Value = VehicleObs> {
+        (
+            [any_f64(), any_f64(), any_f64()],
+            [any_f64(), any_f64(), any_f64()],
+            prop::bool::weighted(0.05),
+        )
+            .prop_map(|(p, v, landed)| VehicleObs {
+                pos_m: p.into(),
+                vel_mps: v.into(),
+                landed,
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Whatever the vehicle reports (NaN, ±inf, huge, or nonsense) and
+        /// however time advances (jumps, backwards, NaN), every command is
+        /// finite and the phases only move forward.
+        #[test]
+        fn never_nan_and_phases_monotone(
+            steps in prop::collection::vec((any_obs(), prop_oneof![8 => 0.0f64..3.0, 1 => -1.0f64..0.0, 1 => Just(f64::NAN)]), 1..300),
+            smooth in any::<bool>(),
+        ) {
+            let mut plan = circle_plan();
+            if !smooth {
+                plan.transfer.mode = TransferMode::Step;
+            }
+            let mut r = MissionRunner::new(plan, Vector3::zeros(), 0.3).expect("valid");
+            let mut t = 0.0;
+            let mut last_phase = 0u8;
+            for (obs, dt) in steps {
+                t += dt;
+                let c = r.update(t, &obs);
+                prop_assert!(c.setpoint.is_finite(), "{:?}", c);
+                if let Some(lp) = c.landing_point_m {
+                    prop_assert!(lp.iter().all(|x| x.is_finite()));
+                }
+                let rank = c.phase as u8;
+                prop_assert!(rank >= last_phase);
+                last_phase = rank;
+                prop_assert_eq!(c.motors_on, c.phase != Phase::Done);
+            }
+        }
+    }
+}
