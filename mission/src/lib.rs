@@ -14,3 +14,6 @@ pub mod runner;
 
 pub use plan::{LandSpec, Phase, Plan, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
 pub use runner::{MissionCommand, MissionRunner, VehicleObs};
+pub mod file;
+
+pub use file::{shipped_missions, MissionFile, MissionFileError};

@@ -31,14 +31,21 @@ pub use vertical_circle::VerticalCircle;
 use crate::flat::{FlatOutput, Trajectory};
 use crate::validate::PlanError;
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// One of the trajectory shapes, as written in a mission file.
 ///
 /// Internally tagged: `[plan.track.trajectory]` holds `type = "circle"` (or
 /// `hold`, `height_circle`, `vertical_circle`, `lissajous`) next to the
 /// shape's own keys; unknown keys are rejected by each shape.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+///
+/// Serialization is serde's internally tagged form. Deserialization is
+/// written by hand with the same format: serde's derived internally tagged
+/// enums buffer the table and lose the key of a bad value (a wrong type
+/// inside the table would be reported without naming the field). Going
+/// through a `toml::Table` keeps the key (`… in `radius_m``).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum TrajectorySpec {
     /// A set-point.
@@ -51,6 +58,45 @@ pub enum TrajectorySpec {
     VerticalCircle(VerticalCircle),
     /// Appendix B (iii).
     Lissajous(Lissajous),
+}
+
+/// The `type` tags, in declaration order.
+pub const TRAJECTORY_TYPES: &[&str] = &[
+    "hold",
+    "circle",
+    "height_circle",
+    "vertical_circle",
+    "lissajous",
+];
+
+impl<'de> Deserialize<'de> for TrajectorySpec {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut table = toml::Table::deserialize(deserializer)?;
+        let tag = match table.remove("type") {
+            Some(toml::Value::String(s)) => s,
+            Some(other) => {
+                return Err(D::Error::custom(format!(
+                    "`type` must be a string, got a {}",
+                    other.type_str()
+                )))
+            }
+            None => return Err(D::Error::missing_field("type")),
+        };
+        let value = toml::Value::Table(table);
+        let parsed = match tag.as_str() {
+            "hold" => value.try_into().map(Self::Hold),
+            "circle" => value.try_into().map(Self::Circle),
+            "height_circle" => value.try_into().map(Self::HeightCircle),
+            "vertical_circle" => value.try_into().map(Self::VerticalCircle),
+            "lissajous" => value.try_into().map(Self::Lissajous),
+            other => return Err(D::Error::unknown_variant(other, TRAJECTORY_TYPES)),
+        };
+        // toml's span-less error reads "message\nin `key`": keep it on one line.
+        parsed.map_err(|e| {
+            let text = e.to_string();
+            D::Error::custom(format!("{tag}: {}", text.trim().replace('\n', " ")))
+        })
+    }
 }
 
 impl TrajectorySpec {
@@ -140,6 +186,62 @@ pub(crate) fn assemble(
         yaw_rad: yaw_rad + yaw_rate_radps * t_s,
         yaw_rate_radps,
         yaw_acc_radps2: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    struct Wrapper {
+        trajectory: TrajectorySpec,
+    }
+
+    /// Every shape survives TOML serialization and parsing bit for bit (the
+    /// hand-written Deserialize reads what the derived Serialize writes).
+    #[test]
+    fn toml_round_trip_every_shape() {
+        let shapes = [
+            TrajectorySpec::Hold(Hold {
+                pos_m: [0.4, 0.0, 0.5],
+                yaw_rad: 0.1,
+            }),
+            TrajectorySpec::Circle(Circle::paper_eq30()),
+            TrajectorySpec::HeightCircle(HeightCircle::default()),
+            TrajectorySpec::VerticalCircle(VerticalCircle::default()),
+            TrajectorySpec::Lissajous(Lissajous::default()),
+        ];
+        for (s, name) in shapes.iter().zip(TRAJECTORY_TYPES) {
+            assert_eq!(s.type_name(), *name);
+            let w = Wrapper { trajectory: *s };
+            let text = toml::to_string(&w).expect("serializes");
+            assert!(text.contains(&format!("type = \"{name}\"")), "{text}");
+            let back: Wrapper = toml::from_str(&text).expect("parses");
+            assert_eq!(back, w);
+            assert!(s.validate("t").is_ok());
+            // start() is sample(0) exactly.
+            assert_eq!(s.start(), s.sample(0.0));
+        }
+    }
+
+    #[test]
+    fn appendix_b_shapes_default_from_empty_tables() {
+        for (ty, want) in [
+            (
+                "height_circle",
+                TrajectorySpec::HeightCircle(HeightCircle::default()),
+            ),
+            (
+                "vertical_circle",
+                TrajectorySpec::VerticalCircle(VerticalCircle::default()),
+            ),
+            ("lissajous", TrajectorySpec::Lissajous(Lissajous::default())),
+        ] {
+            let w: Wrapper =
+                toml::from_str(&format!("[trajectory]\ntype = \"{ty}\"\n")).expect("parses");
+            assert_eq!(w.trajectory, want);
+        }
     }
 }
 
