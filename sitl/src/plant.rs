@@ -441,4 +441,41 @@ mod tests {
         let p = Plant::new(&cfg, 0).unwrap();
         assert_eq!(p.mass_properties().mass_kg, 1.4);
     }
+
+    #[test]
+    fn set_state_below_the_floor_is_put_on_it() {
+        let mut p = Plant::new(&SimConfig::default(), 0).unwrap();
+        p.set_state(RigidBodyState {
+            pos_m: Vec3::new(0.3, 0.0, -0.1),
+            vel_mps: Vec3::new(0.0, 0.0, -1.0),
+            ..Default::default()
+        });
+        assert!(p.on_ground());
+        assert_eq!(p.state().pos_m, Vec3::new(0.3, 0.0, 0.0));
+        assert_eq!(p.state().vel_mps, Vec3::zeros());
+        assert_eq!(p.last_touchdown_speed_mps(), None, "placing is not landing");
+        p.set_state(airborne(1.0));
+        assert!(!p.on_ground());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn any_commands_keep_forces_in_limits_and_state_finite(
+            cmds in proptest::collection::vec(proptest::array::uniform4(-20.0f64..20.0), 1..200)
+        ) {
+            let mut p = Plant::new(&SimConfig::default(), 1).unwrap();
+            p.set_state(airborne(1.0));
+            for c in &cmds {
+                p.step(c);
+                for f in p.rotor_forces_n() {
+                    proptest::prop_assert!((0.0..=6.0).contains(&f));
+                }
+                proptest::prop_assert!(p.state().pos_m.z >= 0.0);
+            }
+            let s = p.state();
+            let ortho = (s.rot.transpose() * s.rot - qball::Mat3::identity()).abs().max();
+            proptest::prop_assert!(ortho < 1e-12);
+            proptest::prop_assert!(s.vel_mps.iter().chain(s.rate_radps.iter()).all(|x| x.is_finite()));
+        }
+    }
 }

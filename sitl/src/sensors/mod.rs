@@ -172,6 +172,12 @@ impl Sensors {
         })
     }
 
+    /// Copies of the measurement models in their current RNG state (for
+    /// benchmarks and offline noise studies; using them does not advance `self`).
+    pub fn models(&self) -> (MocapModel, ImuModel) {
+        (self.mocap.clone(), self.imu.clone())
+    }
+
     /// Mocap period, µs.
     pub fn mocap_period_us(&self) -> u64 {
         self.mocap_period_us
@@ -195,5 +201,243 @@ impl Sensors {
             .then(|| self.imu.measure(truth, &plant.accel_mps2(), t));
         let mocap = is_multiple(t, self.mocap_period_us).then(|| self.mocap.measure(truth, t));
         SensorFrame { imu, mocap }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::noise::rotation_log;
+    use super::*;
+    use crate::config::SimConfig;
+    use crate::rigid_body::RigidBodyState;
+    use qball::{Vec3, GRAVITY_MPS2};
+
+    fn truth() -> RigidBodyState {
+        RigidBodyState {
+            pos_m: Vec3::new(1.0, -0.5, 1.2),
+            vel_mps: Vec3::new(0.3, 0.1, -0.2),
+            rot: qball::so3::exp(&Vec3::new(0.2, -0.1, 0.7)),
+            rate_radps: Vec3::new(0.5, -0.4, 0.1),
+        }
+    }
+
+    fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        r.set_stream(stream);
+        r
+    }
+
+    /// Per-axis sample variance of `n` draws of `f`.
+    fn variance(n: usize, mut f: impl FnMut() -> Vec3) -> Vec3 {
+        let (mut s1, mut s2) = (Vec3::zeros(), Vec3::zeros());
+        for _ in 0..n {
+            let x = f();
+            s1 += x;
+            s2 += x.component_mul(&x);
+        }
+        let m = s1 / n as f64;
+        s2 / n as f64 - m.component_mul(&m)
+    }
+
+    /// 1e5 samples: the variance estimate has relative std √(2/1e5) = 0.45 %, so a
+    /// 5 % band is an 11-σ bound (never fails by chance, catches a wrong σ).
+    fn assert_var(got: Vec3, want: f64, what: &str) {
+        for v in got.iter() {
+            assert!((v / want - 1.0).abs() < 0.05, "{what}: {v:e} vs {want:e}");
+        }
+    }
+
+    #[test]
+    fn mocap_variances_match_table_3() {
+        let cfg = SensorConfig::default();
+        let t = truth();
+        let mut m = MocapModel::new(cfg.mocap_noise(), rng(1, MOCAP_STREAM));
+        let n = 100_000;
+        let mut samples = Vec::with_capacity(n);
+        for k in 0..n {
+            samples.push(m.measure(&t, k as u64));
+        }
+        let mut it = samples.iter();
+        assert_var(
+            variance(n, || it.next().unwrap().pos_m - t.pos_m),
+            1e-6,
+            "σ_p²",
+        );
+        let mut it = samples.iter();
+        assert_var(
+            variance(n, || it.next().unwrap().vel_mps - t.vel_mps),
+            0.01,
+            "σ_ṗ²",
+        );
+        // R_meas = R exp(ŵ): w = log(Rᵀ R_meas).
+        let mut it = samples.iter();
+        let rt = t.rot.transpose();
+        assert_var(
+            variance(n, || rotation_log(&(rt * it.next().unwrap().rot))),
+            1e-4,
+            "σ_R²",
+        );
+        for s in &samples[..100] {
+            let e = (s.rot.transpose() * s.rot - qball::Mat3::identity())
+                .abs()
+                .max();
+            assert!(e < 1e-12, "measured R orthonormal: {e:e}");
+        }
+    }
+
+    #[test]
+    fn imu_variances_and_specific_force() {
+        let cfg = SensorConfig::default();
+        let t = truth();
+        let a = Vec3::new(0.5, 0.0, -1.0);
+        let f_body = t.rot.transpose() * (a + Vec3::new(0.0, 0.0, GRAVITY_MPS2));
+        let mut m = ImuModel::new(cfg.imu_noise(), rng(1, IMU_STREAM));
+        let n = 100_000;
+        let samples: Vec<ImuSample> = (0..n).map(|k| m.measure(&t, &a, k as u64)).collect();
+        let mut it = samples.iter();
+        assert_var(
+            variance(n, || it.next().unwrap().gyro_radps - t.rate_radps),
+            0.01,
+            "σ_ω²",
+        );
+        let mut it = samples.iter();
+        assert_var(
+            variance(n, || it.next().unwrap().accel_mps2 - f_body),
+            0.0025,
+            "σ_a²",
+        );
+        // Mean specific force within 4σ/√n = 6e-4 m/s² of the truth.
+        let mean: Vec3 = samples.iter().map(|s| s.accel_mps2).sum::<Vec3>() / n as f64;
+        assert!((mean - f_body).abs().max() < 6e-4, "{mean:?} vs {f_body:?}");
+    }
+
+    #[test]
+    fn noise_off_gives_the_exact_truth() {
+        let cfg = SensorConfig {
+            noise: false,
+            ..SensorConfig::default()
+        };
+        let t = truth();
+        let s = MocapModel::new(cfg.mocap_noise(), rng(1, 1)).measure(&t, 7);
+        assert_eq!(
+            (s.pos_m, s.vel_mps, s.rot, s.time_us),
+            (t.pos_m, t.vel_mps, t.rot, 7)
+        );
+        let a = Vec3::new(0.1, 0.2, 0.3);
+        let i = ImuModel::new(cfg.imu_noise(), rng(1, 2)).measure(&t, &a, 7);
+        assert_eq!(i.gyro_radps, t.rate_radps);
+        assert_eq!(
+            i.accel_mps2,
+            t.rot.transpose() * (a + Vec3::z() * GRAVITY_MPS2)
+        );
+        // Markers without noise: Gram-Schmidt of exact markers = R to rounding.
+        let markers = SensorConfig {
+            mocap_attitude: MocapAttitude::Markers,
+            ..cfg
+        };
+        let s = MocapModel::new(markers.mocap_noise(), rng(1, 1)).measure(&t, 0);
+        assert!((s.rot - t.rot).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn marker_attitude_noise_follows_the_geometry() {
+        // σ_m = 1 mm on each marker. Pitch and yaw come from v1 (baseline 2a =
+        // 0.4 m): σ_m·√2/0.4 = 3.5 mrad; roll from v2's part off the x axis (a =
+        // 0.2 m): σ_m·√2/0.2 = 7.1 mrad. Bound every axis's rms to [1, 8] mrad
+        // and check the mean is unbiased (4σ/√n ≈ 2e-4 rad).
+        let cfg = SensorConfig {
+            mocap_attitude: MocapAttitude::Markers,
+            ..SensorConfig::default()
+        };
+        let t = truth();
+        let mut m = MocapModel::new(cfg.mocap_noise(), rng(2, 1));
+        let rt = t.rot.transpose();
+        let n = 20_000;
+        let mut mean = Vec3::zeros();
+        let var = variance(n, || {
+            let w = rotation_log(&(rt * m.measure(&t, 0).rot));
+            mean += w / n as f64;
+            w
+        });
+        for v in var.iter() {
+            let rms = v.sqrt();
+            assert!((1e-3..8e-3).contains(&rms), "rms {rms:e}");
+        }
+        assert!(mean.abs().max() < 2e-4, "{mean:?}");
+    }
+
+    #[test]
+    fn same_seed_same_samples_different_seed_different() {
+        let t = truth();
+        let cfg = SensorConfig::default();
+        let mut a = MocapModel::new(cfg.mocap_noise(), rng(11, 1));
+        let mut b = MocapModel::new(cfg.mocap_noise(), rng(11, 1));
+        let mut c = MocapModel::new(cfg.mocap_noise(), rng(12, 1));
+        for k in 0..100 {
+            let (sa, sb, sc) = (a.measure(&t, k), b.measure(&t, k), c.measure(&t, k));
+            assert_eq!(sa, sb);
+            assert!(sa.pos_m != sc.pos_m && sa.rot != sc.rot);
+        }
+    }
+
+    #[test]
+    fn rates_give_exact_sample_counts() {
+        let cfg = SimConfig::default();
+        let mut plant = Plant::new(&cfg, 0).unwrap();
+        let mut sensors = Sensors::new(&cfg.sensors, plant.physics_dt_us(), 3).unwrap();
+        assert_eq!(
+            (sensors.mocap_period_us(), sensors.imu_period_us()),
+            (10_000, 2_000)
+        );
+        let (mut n_mocap, mut n_imu) = (0, 0);
+        for _ in 0..1000 {
+            plant.step(&[0.0; 4]);
+            let f = sensors.sample(&plant);
+            if let Some(m) = f.mocap {
+                assert_eq!(m.time_us % 10_000, 0);
+                assert_eq!(m.time_us, plant.time_us());
+                n_mocap += 1;
+            }
+            if let Some(i) = f.imu {
+                assert_eq!(i.time_us % 2_000, 0);
+                n_imu += 1;
+            }
+            // A second call at the same instant adds nothing.
+            assert_eq!(sensors.sample(&plant), SensorFrame::default());
+        }
+        assert_eq!(plant.time_us(), 1_000_000);
+        assert_eq!((n_mocap, n_imu), (100, 500));
+    }
+
+    #[test]
+    fn accelerometer_reads_plus_g_at_rest_on_the_floor() {
+        let mut cfg = SimConfig::default();
+        cfg.sensors.noise = false;
+        let mut plant = Plant::new(&cfg, 0).unwrap();
+        let mut sensors = Sensors::new(&cfg.sensors, plant.physics_dt_us(), 0).unwrap();
+        plant.step(&[0.0; 4]);
+        plant.step(&[0.0; 4]);
+        let imu = sensors.sample(&plant).imu.unwrap();
+        assert_eq!(imu.accel_mps2, Vec3::new(0.0, 0.0, GRAVITY_MPS2));
+        assert_eq!(imu.gyro_radps, Vec3::zeros());
+    }
+
+    #[test]
+    fn rate_validation_names_the_key() {
+        let cfg = SensorConfig {
+            imu_rate_hz: 400.0,
+            ..SensorConfig::default()
+        };
+        let err = Sensors::new(&cfg, 1000, 0).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "sensors.imu_rate_hz: period 2500.0 µs is not a multiple of the physics step 1000 µs"
+        );
+        let cfg = SensorConfig {
+            mocap_rate_hz: 2000.0,
+            ..SensorConfig::default()
+        };
+        assert!(Sensors::new(&cfg, 1000, 0).is_err(), "faster than physics");
+        assert!(Sensors::new(&SensorConfig::default(), 1000, 0).is_ok());
     }
 }
