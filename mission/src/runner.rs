@@ -4,14 +4,14 @@
 //! reports, and returns the set-point, the phase and whether the motors may
 //! run. No clocks, no I/O: the caller owns time.
 //!
-//! Phases (Appendix B numbering in brackets):
-//! - **Takeoff** [1]: a rest-to-rest quintic climb from the start to
+//! Phases (Appendix B phase numbers as B1–B3):
+//! - **Takeoff** (B1): a rest-to-rest quintic climb from the start to
 //!   (start_x, start_y, `height_m`), peak speed `climb_rate_mps`, then a hold
 //!   of that hover point. The hover clock starts at the first update after
 //!   the climb at which |p − p_hover| ≤ `tolerance_m` (from `obs.pos_m`) and is
 //!   not reset afterwards; a vehicle that never gets within tolerance stays in
 //!   Takeoff (the safe outcome).
-//! - **Transfer** [1]: from the hover point to the trajectory's start state.
+//! - **Transfer** (B1): from the hover point to the trajectory's start state.
 //!   Smooth: a [`Transfer`] quintic ending on the start position, velocity and
 //!   acceleration (a moving trajectory cannot be "held" at its start), then
 //!   Track begins at once. Step (the lab's way): the set-point jumps to the
@@ -19,8 +19,8 @@
 //!   step if the trajectory moves). The heading turns the short way, so the
 //!   transfer's first heading may differ from the hover heading by a multiple
 //!   of 2π (same physical heading).
-//! - **Track** [2]: `trajectory.sample(t − t_track_start)` for `duration_s`.
-//! - **Land** [3]: at the first update in Land the landing point is fixed from
+//! - **Track** (B2): `trajectory.sample(t − t_track_start)` for `duration_s`.
+//! - **Land** (B3): at the first update in Land the landing point is fixed from
 //!   the observation, (p_x + v_x·T_p, p_y + v_y·T_p, p_z) with T_p =
 //!   `prediction_s` ("a predicted position is calculated based on the
 //!   quadrotor position and velocity at the end of the second phase and
@@ -29,7 +29,7 @@
 //!   its height drops by `step_m` every `step_interval_s` ("the desired height
 //!   is decreased in steps") down to `final_height_m`. This set-point jumps by
 //!   |v_xy|·T_p at the Track → Land switch: that is the paper's scheme.
-//! - **Done** [3]: entered when `obs.landed`, or when the height set-point has
+//! - **Done** (B3): entered when `obs.landed`, or when the height set-point has
 //!   reached `final_height_m` and `obs.pos_m.z < motors_off_height_m`. Motors
 //!   off, last set-point held.
 //!
