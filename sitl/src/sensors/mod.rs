@@ -1,7 +1,7 @@
 //! Sensors: motion capture and IMU, each its own seeded model and its own rate.
 //!
 //! Timing: a sensor with period T µs (a whole multiple of the physics step) is due
-//! whenever the plant clock is a multiple of T; `Sensors::sample` is called once
+//! whenever the plant clock reaches the next multiple of T; `Sensors::sample` is called once
 //! per physics step after `Plant::step` and returns what is due at that instant.
 //! The plant starts at t = 0, so over (0, 1 s] a 100 Hz mocap gives exactly 100
 //! frames. Each model draws from its own ChaCha8 stream of the one seed, so adding
@@ -18,9 +18,7 @@ use serde::{Deserialize, Serialize};
 pub use imu::{ImuModel, ImuNoise, ImuSample};
 pub use mocap::{MocapAttitude, MocapModel, MocapNoise, MocapSample};
 
-use crate::config::{
-    check_non_negative, check_positive, is_multiple, sensor_period_us, ConfigError,
-};
+use crate::config::{check_non_negative, check_positive, sensor_period_us, ConfigError};
 use crate::plant::Plant;
 
 /// Sensor rates and noise. Variances are those of Table 3 where the paper gives one.
@@ -147,7 +145,23 @@ pub struct Sensors {
     imu: ImuModel,
     mocap_period_us: u64,
     imu_period_us: u64,
+    next_mocap_us: Option<u64>,
+    next_imu_us: Option<u64>,
     last_time_us: Option<u64>,
+}
+
+/// True when a sensor with `period` is due at `t`; advances `next` past `t`.
+/// The first call schedules the first multiple of `period` at or after `t`.
+/// No division on the common not-due path (the hot loop calls this every step).
+#[inline]
+fn due(next: &mut Option<u64>, t: u64, period: u64) -> bool {
+    let n = *next.get_or_insert_with(|| t.div_ceil(period) * period);
+    if t >= n {
+        *next = Some((t / period + 1) * period);
+        true
+    } else {
+        false
+    }
 }
 
 impl Sensors {
@@ -168,6 +182,8 @@ impl Sensors {
                 physics_dt_us,
             )?,
             imu_period_us: sensor_period_us("sensors.imu_rate_hz", cfg.imu_rate_hz, physics_dt_us)?,
+            next_mocap_us: None,
+            next_imu_us: None,
             last_time_us: None,
         })
     }
@@ -189,7 +205,9 @@ impl Sensors {
     }
 
     /// The samples due at `plant.time_us()`. A second call at the same instant
-    /// returns an empty frame (no duplicated samples).
+    /// returns an empty frame (no duplicated samples). Called every physics step,
+    /// samples fall exactly on multiples of each period; if calls are skipped, a
+    /// missed sample is taken (stamped with the current time) at the next call.
     pub fn sample(&mut self, plant: &Plant) -> SensorFrame {
         let t = plant.time_us();
         if self.last_time_us == Some(t) {
@@ -197,9 +215,10 @@ impl Sensors {
         }
         self.last_time_us = Some(t);
         let truth = plant.state();
-        let imu = is_multiple(t, self.imu_period_us)
+        let imu = due(&mut self.next_imu_us, t, self.imu_period_us)
             .then(|| self.imu.measure(truth, &plant.accel_mps2(), t));
-        let mocap = is_multiple(t, self.mocap_period_us).then(|| self.mocap.measure(truth, t));
+        let mocap = due(&mut self.next_mocap_us, t, self.mocap_period_us)
+            .then(|| self.mocap.measure(truth, t));
         SensorFrame { imu, mocap }
     }
 }
