@@ -18,21 +18,32 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum VelocitySource {
-    /// The velocity reading of the motion-capture sample (section IV, simulation).
-    #[default]
+    /// The velocity reading of the motion-capture sample, raw (section IV, simulation).
     Sensor,
     /// Filtered differentiation of position, H(s) = 40s/(s+40) (section V, lab).
     Differentiation,
+    /// The velocity reading fused with the accelerometer: v̂ integrates R a_meas − g e3
+    /// at the IMU rate and is pulled towards each velocity reading with bandwidth
+    /// `fused_bandwidth_radps` (a complementary filter: reading below, inertial above).
+    /// Default: with the raw Table 3 reading (σ = 0.1 m/s at 100 Hz) the outer
+    /// loops' 2k2 gain turns it into ±4° tilt commands and the rotors saturate on
+    /// 59 % of control ticks (docs/reproduction.md).
+    #[default]
+    Fused,
 }
 
 /// Estimator settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorConfig {
-    /// Velocity source. Default: sensor, as the paper's simulations.
+    /// Velocity source. Default: fused (see [`VelocitySource::Fused`]).
     pub velocity: VelocitySource,
     /// Bandwidth of the differentiating filter, rad/s (section V: 40).
     pub diff_bandwidth_radps: f64,
+    /// Crossover of the fused velocity filter, rad/s. Choice: 2 rad/s, below the
+    /// outer loops' crossover (~3-5 rad/s) so the reading's noise is averaged over
+    /// ~0.5 s while the accelerometer carries the fast part without lag.
+    pub fused_bandwidth_radps: f64,
     /// Extrapolate position with velocity between motion-capture samples.
     /// Choice: on; off holds the last sample (a zero-order hold, as in the lab).
     pub extrapolate: bool,
@@ -44,8 +55,9 @@ pub struct EstimatorConfig {
 impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
-            velocity: VelocitySource::Sensor,
+            velocity: VelocitySource::Fused,
             diff_bandwidth_radps: 40.0,
+            fused_bandwidth_radps: 2.0,
             extrapolate: true,
             mocap_timeout_s: 0.1,
         }
@@ -55,10 +67,22 @@ impl Default for EstimatorConfig {
 impl EstimatorConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(self.diff_bandwidth_radps.is_finite() && self.diff_bandwidth_radps > 0.0) {
-            return Err(format!("estimator.diff_bandwidth_radps: must be > 0 (got {})", self.diff_bandwidth_radps));
+            return Err(format!(
+                "estimator.diff_bandwidth_radps: must be > 0 (got {})",
+                self.diff_bandwidth_radps
+            ));
+        }
+        if !(self.fused_bandwidth_radps.is_finite() && self.fused_bandwidth_radps > 0.0) {
+            return Err(format!(
+                "estimator.fused_bandwidth_radps: must be > 0 (got {})",
+                self.fused_bandwidth_radps
+            ));
         }
         if !(self.mocap_timeout_s.is_finite() && self.mocap_timeout_s > 0.0) {
-            return Err(format!("estimator.mocap_timeout_s: must be > 0 (got {})", self.mocap_timeout_s));
+            return Err(format!(
+                "estimator.mocap_timeout_s: must be > 0 (got {})",
+                self.mocap_timeout_s
+            ));
         }
         Ok(())
     }
@@ -95,7 +119,13 @@ impl Estimator {
     /// A motion-capture sample. `vel_mps` is the velocity reading, used only
     /// with [`VelocitySource::Sensor`]. Non-finite or out-of-order samples are ignored
     /// (returns false).
-    pub fn on_mocap(&mut self, time_us: u64, pos_m: Vec3, vel_mps: Option<Vec3>, rot: Mat3) -> bool {
+    pub fn on_mocap(
+        &mut self,
+        time_us: u64,
+        pos_m: Vec3,
+        vel_mps: Option<Vec3>,
+        rot: Mat3,
+    ) -> bool {
         let finite = pos_m.iter().all(|x| x.is_finite()) && rot.iter().all(|x| x.is_finite());
         if !finite || self.mocap.is_some_and(|(t, _, _)| time_us <= t) {
             return false;
@@ -105,6 +135,18 @@ impl Estimator {
             VelocitySource::Sensor => {
                 if let Some(v) = vel_mps.filter(|v| v.iter().all(|x| x.is_finite())) {
                     self.vel_mps = v;
+                }
+            }
+            VelocitySource::Fused => {
+                if let Some(v) = vel_mps.filter(|v| v.iter().all(|x| x.is_finite())) {
+                    match self.mocap {
+                        Some((t_prev, _, _)) => {
+                            let dt = (time_us - t_prev) as f64 * 1e-6;
+                            let gain = 1.0 - (-self.cfg.fused_bandwidth_radps * dt).exp();
+                            self.vel_mps += (v - self.vel_mps) * gain;
+                        }
+                        None => self.vel_mps = v,
+                    }
                 }
             }
             VelocitySource::Differentiation => {
@@ -124,9 +166,28 @@ impl Estimator {
         true
     }
 
+    /// An IMU sample: gyro (rad/s) and, for the fused velocity, the accelerometer's
+    /// specific force (m/s², body frame).
+    pub fn on_imu(&mut self, time_us: u64, gyro_radps: Vec3, accel_mps2: Vec3) -> bool {
+        let prev = self.gyro_time_us;
+        if !self.on_gyro(time_us, gyro_radps) {
+            return false;
+        }
+        if self.cfg.velocity == VelocitySource::Fused && accel_mps2.iter().all(|x| x.is_finite()) {
+            if let (Some(t0), Some(_)) = (prev, self.mocap) {
+                let dt = (time_us - t0) as f64 * 1e-6;
+                let a_world = self.rot * accel_mps2 - Vec3::z() * qball::GRAVITY_MPS2;
+                self.vel_mps += a_world * dt;
+            }
+        }
+        true
+    }
+
     /// A gyroscope sample; propagates the attitude from the previous one.
     pub fn on_gyro(&mut self, time_us: u64, gyro_radps: Vec3) -> bool {
-        if !gyro_radps.iter().all(|x| x.is_finite()) || self.gyro_time_us.is_some_and(|t| time_us <= t) {
+        if !gyro_radps.iter().all(|x| x.is_finite())
+            || self.gyro_time_us.is_some_and(|t| time_us <= t)
+        {
             return false;
         }
         if let (Some(t_prev), Some((t_mocap, _, _))) = (self.gyro_time_us, self.mocap) {
@@ -147,7 +208,11 @@ impl Estimator {
         let (t_mocap, pos, _) = self.mocap?;
         self.gyro_time_us?;
         let age_s = time_us.saturating_sub(t_mocap) as f64 * 1e-6;
-        let pos_m = if self.cfg.extrapolate { pos + self.vel_mps * age_s } else { pos };
+        let pos_m = if self.cfg.extrapolate {
+            pos + self.vel_mps * age_s
+        } else {
+            pos
+        };
         Some(VehicleState {
             pos_m,
             vel_mps: self.vel_mps,
@@ -159,7 +224,9 @@ impl Estimator {
     /// True when a motion-capture sample arrived within the timeout before `time_us`.
     pub fn healthy(&self, time_us: u64) -> bool {
         match (self.mocap, self.gyro_time_us) {
-            (Some((t, _, _)), Some(_)) => (time_us.saturating_sub(t) as f64) * 1e-6 <= self.cfg.mocap_timeout_s,
+            (Some((t, _, _)), Some(_)) => {
+                (time_us.saturating_sub(t) as f64) * 1e-6 <= self.cfg.mocap_timeout_s
+            }
             _ => false,
         }
     }
@@ -175,11 +242,19 @@ mod tests {
 
     #[test]
     fn differentiation_recovers_a_ramp_velocity() {
-        let mut e = Estimator::new(EstimatorConfig { velocity: VelocitySource::Differentiation, ..Default::default() });
+        let mut e = Estimator::new(EstimatorConfig {
+            velocity: VelocitySource::Differentiation,
+            ..Default::default()
+        });
         e.on_gyro(0, Vec3::zeros());
         for k in 0..200u64 {
             let t = k * 10_000;
-            e.on_mocap(t, Vec3::new(0.5, -0.2, 0.1) * (t as f64 * 1e-6), None, Mat3::identity());
+            e.on_mocap(
+                t,
+                Vec3::new(0.5, -0.2, 0.1) * (t as f64 * 1e-6),
+                None,
+                Mat3::identity(),
+            );
         }
         let v = e.state(1_990_000).unwrap().vel_mps;
         // After 2 s = 80 filter time constants the transient is gone.
@@ -189,13 +264,21 @@ mod tests {
     #[test]
     fn gyro_propagates_between_mocap_samples() {
         let mut e = Estimator::new(EstimatorConfig::default());
-        e.on_mocap(0, Vec3::zeros(), Some(Vec3::new(1.0, 0.0, 0.0)), Mat3::identity());
+        e.on_mocap(
+            0,
+            Vec3::zeros(),
+            Some(Vec3::new(1.0, 0.0, 0.0)),
+            Mat3::identity(),
+        );
         e.on_gyro(0, Vec3::new(0.0, 0.0, 1.0));
         e.on_gyro(5_000, Vec3::new(0.0, 0.0, 1.0));
         let s = e.state(5_000).unwrap();
         let yaw = s.rot[(1, 0)].atan2(s.rot[(0, 0)]);
         assert!((yaw - 0.005).abs() < 1e-12);
-        assert!((s.pos_m.x - 0.005).abs() < 1e-12, "extrapolated with velocity");
+        assert!(
+            (s.pos_m.x - 0.005).abs() < 1e-12,
+            "extrapolated with velocity"
+        );
         assert!(e.healthy(5_000) && !e.healthy(200_000));
     }
 
@@ -205,7 +288,10 @@ mod tests {
         assert!(e.state(0).is_none());
         assert!(!e.on_mocap(0, Vec3::new(f64::NAN, 0.0, 0.0), None, Mat3::identity()));
         assert!(e.on_mocap(10, Vec3::zeros(), None, Mat3::identity()));
-        assert!(!e.on_mocap(10, Vec3::zeros(), None, Mat3::identity()), "not newer");
+        assert!(
+            !e.on_mocap(10, Vec3::zeros(), None, Mat3::identity()),
+            "not newer"
+        );
         assert!(!e.on_gyro(0, Vec3::new(f64::INFINITY, 0.0, 0.0)));
     }
 }

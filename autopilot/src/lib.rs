@@ -3,5 +3,7 @@
 //! lives beside it in the binary.
 
 pub mod analysis;
+pub mod config;
 pub mod control;
 pub mod estimator;
+pub mod sim;

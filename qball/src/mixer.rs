@@ -41,6 +41,9 @@ pub struct Allocation {
     pub yaw_scale: f64,
     /// Thrust had to move away from the request to make room for roll/pitch.
     pub thrust_limited: bool,
+    /// Delivered minus requested thrust, N: > 0 when thrust was raised to keep
+    /// every rotor above 0, < 0 when it was cut to keep them below f_max.
+    pub thrust_shift_n: f64,
 }
 
 impl Allocation {
@@ -153,6 +156,7 @@ impl Mixer {
             roll_pitch_scale,
             yaw_scale,
             thrust_limited,
+            thrust_shift_n: 4.0 * (c - wanted),
         }
     }
 }
@@ -230,7 +234,10 @@ mod tests {
     #[test]
     fn allocation_within_limits_is_exact() {
         let m = mixer();
-        let w = Wrench { thrust_n: 14.0, torque_nm: Vec3::new(0.1, -0.2, 0.05) };
+        let w = Wrench {
+            thrust_n: 14.0,
+            torque_nm: Vec3::new(0.1, -0.2, 0.05),
+        };
         let a = m.allocate(&w, 6.0);
         assert!(!a.saturated());
         assert_relative_eq!(a.achieved.thrust_n, w.thrust_n, epsilon = 1e-12);
@@ -240,7 +247,10 @@ mod tests {
     #[test]
     fn yaw_is_shed_before_roll_pitch_and_thrust() {
         let m = mixer();
-        let w = Wrench { thrust_n: 14.0, torque_nm: Vec3::new(0.3, 0.0, 1.0) };
+        let w = Wrench {
+            thrust_n: 14.0,
+            torque_nm: Vec3::new(0.3, 0.0, 1.0),
+        };
         let a = m.allocate(&w, 6.0);
         assert!(a.yaw_scale < 1.0);
         assert_eq!(a.roll_pitch_scale, 1.0);
@@ -252,7 +262,10 @@ mod tests {
     #[test]
     fn non_finite_request_gives_finite_forces() {
         let m = mixer();
-        let w = Wrench { thrust_n: f64::NAN, torque_nm: Vec3::new(f64::INFINITY, 0.0, f64::NAN) };
+        let w = Wrench {
+            thrust_n: f64::NAN,
+            torque_nm: Vec3::new(f64::INFINITY, 0.0, f64::NAN),
+        };
         let a = m.allocate(&w, 6.0);
         assert!(a.forces_n.iter().all(|f| f.is_finite()));
     }

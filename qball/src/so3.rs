@@ -37,13 +37,13 @@ pub fn orthonormalize(r: &Mat3) -> Mat3 {
 /// Returns None when the markers are degenerate (collinear or zero).
 pub fn from_markers(v1: &Vec3, v2: &Vec3) -> Option<Mat3> {
     let n1 = v1.norm();
-    if !(n1 > 1e-9) {
+    if n1.is_nan() || n1 <= 1e-9 {
         return None;
     }
     let x = v1 / n1;
     let y = v2 - x * x.dot(v2);
     let ny = y.norm();
-    if !(ny > 1e-9) {
+    if ny.is_nan() || ny <= 1e-9 {
         return None;
     }
     let y = y / ny;

@@ -36,12 +36,13 @@ pub struct ActualModel {
     /// before use; z must be > 0). Source: (29).
     pub rotor_axes: [[f64; 3]; 4],
     /// Position of the true CoM relative to the frame centre, body frame, m; rotor
-    /// i sits at p_i = L·ROTOR_DIRECTION[i] − com_offset_m. Choice: (0.01, −0.005,
-    /// −0.02) m (battery slightly forward-right and below the rotor plane); the
-    /// paper states an offset exists (Fig. 2) but gives no value.
+    /// i sits at p_i = L·ROTOR_DIRECTION[i] − com_offset_m. Choice: (−0.036, −0.027,
+    /// −0.02) m, the CoM behind, right of and below the frame centre. The paper states an
+    /// offset exists (Fig. 2) but gives no value; these make RGTC's set-point offsets
+    /// match Table 4 in sign and size (docs/reproduction.md). LARS rejects it by design.
     pub com_offset_m: [f64; 3],
-    /// True mass, kg. Choice: 1.5 kg (+7 % on the nominal 1.4 of (26b)); the paper
-    /// says the mass is uncertain without a value.
+    /// True mass, kg. Choice: 1.45 kg (+3.6 % on the nominal 1.4 of (26b)); the paper
+    /// says the mass is uncertain without a value; this gives RGTC's Table 4 height offset.
     pub true_mass_kg: f64,
     /// True principal inertia diag(J), kg·m². Choice: (0.033, 0.033, 0.04), +10 %
     /// roll/pitch and +33 % yaw on the nominal 0.03 of (26a).
@@ -56,8 +57,8 @@ impl Default for ActualModel {
         Self {
             rotor_tilt: true,
             rotor_axes: PAPER_ROTOR_AXES,
-            com_offset_m: [0.01, -0.005, -0.02],
-            true_mass_kg: 1.5,
+            com_offset_m: [-0.036, -0.027, -0.02],
+            true_mass_kg: 1.45,
             true_inertia_kgm2: [0.033, 0.033, 0.04],
             yaw_torque: true,
         }

@@ -274,7 +274,7 @@ mod tests {
         // Accelerometer sees +g e3 at rest.
         assert_eq!(p.accel_mps2(), Vec3::zeros());
         // Thrust below weight (0.9 mg with the actual model): still held.
-        let below = 0.9 * 1.5 * GRAVITY_MPS2 / 4.0;
+        let below = 0.9 * SimConfig::default().actual.true_mass_kg * GRAVITY_MPS2 / 4.0;
         run(&mut p, [below; 4], 2.0);
         assert!(p.on_ground());
         assert_eq!(p.state().pos_m, Vec3::zeros());
@@ -303,7 +303,7 @@ mod tests {
         cfg.actual.rotor_tilt = false;
         cfg.actual.com_offset_m = [0.0; 3];
         let mut p = Plant::new(&cfg, 0).unwrap();
-        let f = 1.2 * 1.5 * GRAVITY_MPS2 / 4.0;
+        let f = 1.2 * cfg.actual.true_mass_kg * GRAVITY_MPS2 / 4.0;
         run(&mut p, [f; 4], 0.03);
         assert!(p.on_ground(), "lifted off too early");
         run(&mut p, [f; 4], 0.97);
@@ -403,7 +403,7 @@ mod tests {
         let cfg = SimConfig::default();
         let mut p = Plant::new(&cfg, 0).unwrap();
         p.set_state(airborne(1.0));
-        let f = 1.5 * GRAVITY_MPS2 / 4.0;
+        let f = cfg.actual.true_mass_kg * GRAVITY_MPS2 / 4.0;
         let cmd = p.settle_actuators(&[f; 4]);
         assert_eq!(p.rotor_forces_n(), [f; 4]);
         run(&mut p, cmd, 0.1);

@@ -48,7 +48,10 @@ fn plant(t: f64, act: f64) -> (nalgebra::Matrix3<f64>, nalgebra::Vector3<f64>) {
     m[(1, 0)] = 1.0;
     m[(2, 1)] = 1.0;
     let e = (m * t).exp();
-    (e.fixed_view::<3, 3>(0, 0).into_owned(), e.fixed_view::<3, 1>(0, 3).into_owned())
+    (
+        e.fixed_view::<3, 3>(0, 0).into_owned(),
+        e.fixed_view::<3, 1>(0, 3).into_owned(),
+    )
 }
 
 /// Compensator as implemented: x' = F x + G (e, ė), u = H x + D (e, ė).
@@ -56,7 +59,10 @@ fn compensator(g: LoopGains, t: f64) -> ([[f64; 2]; 2], [[f64; 2]; 2], [f64; 2])
     let LoopGains { k1, k2 } = g;
     let f = [[1.0, t], [0.0, 1.0]];
     let gm = [
-        [t * k1 * k2 + 0.5 * t * t * k1 * k1, t * k2 * k2 + 0.5 * t * t * k1 * k2],
+        [
+            t * k1 * k2 + 0.5 * t * t * k1 * k1,
+            t * k2 * k2 + 0.5 * t * t * k1 * k2,
+        ],
         [t * k1 * k1, t * k1 * k2],
     ];
     (f, gm, [2.0 * k1, 2.0 * k2])
@@ -64,7 +70,10 @@ fn compensator(g: LoopGains, t: f64) -> ([[f64; 2]; 2], [[f64; 2]; 2], [f64; 2])
 
 fn inv2(m: [[Complex64; 2]; 2]) -> [[Complex64; 2]; 2] {
     let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-    [[m[1][1] / det, -m[0][1] / det], [-m[1][0] / det, m[0][0] / det]]
+    [
+        [m[1][1] / det, -m[0][1] / det],
+        [-m[1][0] / det, m[0][0] / det],
+    ]
 }
 
 /// Loop transfer L(e^{jωT}).
@@ -76,10 +85,13 @@ fn loop_gain(g: LoopGains, rate_hz: f64, delay: u32, act: f64, w: f64) -> Comple
     let mut zi_a = DMatrix::<Complex64>::zeros(3, 3);
     for i in 0..3 {
         for j in 0..3 {
-            zi_a[(i, j)] = Complex64::new(-ad[(i, j)], 0.0) + if i == j { z } else { Complex64::new(0.0, 0.0) };
+            zi_a[(i, j)] = Complex64::new(-ad[(i, j)], 0.0)
+                + if i == j { z } else { Complex64::new(0.0, 0.0) };
         }
     }
-    let Some(inv) = zi_a.try_inverse() else { return Complex64::new(f64::INFINITY, 0.0) };
+    let Some(inv) = zi_a.try_inverse() else {
+        return Complex64::new(f64::INFINITY, 0.0);
+    };
     let bc = DMatrix::from_iterator(3, 1, bd.iter().map(|b| Complex64::new(*b, 0.0)));
     let x = inv * bc;
     let (p_y, p_v) = (x[(2, 0)], x[(1, 0)]);
@@ -140,7 +152,10 @@ fn spectral_radius(g: LoopGains, rate_hz: f64, delay: u32, act: f64) -> f64 {
         a[(3 + i, 2)] -= gm[i][0];
         a[(3 + i, 1)] -= gm[i][1];
     }
-    a.complex_eigenvalues().iter().map(|e| e.norm()).fold(0.0, f64::max)
+    a.complex_eigenvalues()
+        .iter()
+        .map(|e| e.norm())
+        .fold(0.0, f64::max)
 }
 
 /// Margins of the loop with gains `g` at `rate_hz`, with `delay` whole samples.
@@ -197,7 +212,11 @@ pub fn margins_with_actuator(g: LoopGains, rate_hz: f64, delay: u32, act: f64) -
         crossover_radps: crossover,
         phase_margin_deg: pm,
         gain_margin_db: gm_db,
-        delay_margin_ms: if crossover.is_nan() { f64::NAN } else { pm.to_radians() / crossover * 1e3 },
+        delay_margin_ms: if crossover.is_nan() {
+            f64::NAN
+        } else {
+            pm.to_radians() / crossover * 1e3
+        },
         modulus_margin: modulus,
         spectral_radius: spectral_radius(g, rate_hz, delay, act),
     }
@@ -236,6 +255,9 @@ mod tests {
         // With a very fast actuator and fast sampling the closed loop is (s²+k2 s+k1)²: stable.
         let g = LoopGains::new(3.0, 3.4293);
         let m = margins_with_actuator(g, 1000.0, 0, 1e4);
-        assert!(m.spectral_radius < 1.0 && m.phase_margin_deg > 30.0, "{m:?}");
+        assert!(
+            m.spectral_radius < 1.0 && m.phase_margin_deg > 30.0,
+            "{m:?}"
+        );
     }
 }

@@ -105,7 +105,9 @@ pub fn chart(
     let xi = xi_of(rot, limits)?;
     let j_inv = Vec3::new(1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z);
     // Angular acceleration with zero torque: J⁻¹ (Jω × ω).
-    let drift = (inertia.component_mul(omega)).cross(omega).component_mul(&j_inv);
+    let drift = (inertia.component_mul(omega))
+        .cross(omega)
+        .component_mul(&j_inv);
 
     // Thrust axis b = R e3.
     let b = rot.column(2).into_owned();
@@ -193,7 +195,9 @@ mod tests {
             let t = step as f64 * dt;
             let tau = Vec3::new(0.02 * (3.0 * t).sin(), -0.015 * (2.0 * t).cos(), 0.01);
             if step % 5000 == 2500 {
-                let Ok(p) = chart(&rot, &w, &j, &limits) else { continue };
+                let Ok(p) = chart(&rot, &w, &j, &limits) else {
+                    continue;
+                };
                 // Central differences over ±h with the torque held (it varies slowly).
                 let h = 1e-4;
                 let mut rp = (rot, w);
@@ -211,7 +215,11 @@ mod tests {
                 let model_acc = p.a * tau + p.sigma;
                 // Truncation O(h²·|ξ⁗|) ~ 1e-8·100 and round-off O(eps/h²) ~ 2e-8 for ξ̈.
                 for k in 0..3 {
-                    assert!((fd_rate[k] - p.xi_dot[k]).abs() < 1e-6, "rate {k}: {fd_rate} vs {}", p.xi_dot);
+                    assert!(
+                        (fd_rate[k] - p.xi_dot[k]).abs() < 1e-6,
+                        "rate {k}: {fd_rate} vs {}",
+                        p.xi_dot
+                    );
                     assert!(
                         (fd_acc[k] - model_acc[k]).abs() < 1e-3 * (1.0 + model_acc[k].abs()),
                         "acc {k}: {fd_acc} vs {model_acc}"
@@ -228,32 +236,70 @@ mod tests {
 
     #[test]
     fn hover_is_the_identity_chart() {
-        let p = chart(&Mat3::identity(), &Vec3::zeros(), &Vec3::new(0.03, 0.03, 0.03), &ChartLimits::default()).unwrap();
+        let p = chart(
+            &Mat3::identity(),
+            &Vec3::zeros(),
+            &Vec3::new(0.03, 0.03, 0.03),
+            &ChartLimits::default(),
+        )
+        .unwrap();
         assert_eq!(p.xi, Vec3::zeros());
         assert_eq!(p.sigma, Vec3::zeros());
         // At hover ξ̈1 = τy/Jr... the tilt ratio r13/r33 grows with a pitch torque.
-        let expect = Mat3::new(0.0, 1.0 / 0.03, 0.0, -1.0 / 0.03, 0.0, 0.0, 0.0, 0.0, 1.0 / 0.03);
+        let expect = Mat3::new(
+            0.0,
+            1.0 / 0.03,
+            0.0,
+            -1.0 / 0.03,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0 / 0.03,
+        );
         assert!((p.a - expect).norm() < 1e-12);
     }
 
     #[test]
     fn structure_of_a_matches_equation_10() {
         let rot = so3::exp(&Vec3::new(0.2, -0.3, 0.8));
-        let p = chart(&rot, &Vec3::new(0.3, 0.1, -0.2), &Vec3::new(0.03, 0.03, 0.04), &ChartLimits::default()).unwrap();
-        assert!(p.a[(0, 2)].abs() < 1e-15 && p.a[(1, 2)].abs() < 1e-15 && p.a[(2, 1)].abs() < 1e-15);
+        let p = chart(
+            &rot,
+            &Vec3::new(0.3, 0.1, -0.2),
+            &Vec3::new(0.03, 0.03, 0.04),
+            &ChartLimits::default(),
+        )
+        .unwrap();
+        assert!(
+            p.a[(0, 2)].abs() < 1e-15 && p.a[(1, 2)].abs() < 1e-15 && p.a[(2, 1)].abs() < 1e-15
+        );
         assert!(p.a.determinant().abs() > 1.0);
     }
 
     #[test]
     fn outside_the_chart_is_an_error_not_a_nan() {
         let upside = so3::exp(&Vec3::new(3.0, 0.0, 0.0));
-        let r = chart(&upside, &Vec3::zeros(), &Vec3::new(0.03, 0.03, 0.03), &ChartLimits::default());
+        let r = chart(
+            &upside,
+            &Vec3::zeros(),
+            &Vec3::new(0.03, 0.03, 0.03),
+            &ChartLimits::default(),
+        );
         assert!(matches!(r, Err(ChartError::Tilt { .. })));
         let nan = Mat3::from_element(f64::NAN);
-        assert!(matches!(xi_of(&nan, &ChartLimits::default()), Err(ChartError::NotFinite)));
+        assert!(matches!(
+            xi_of(&nan, &ChartLimits::default()),
+            Err(ChartError::NotFinite)
+        ));
         // Body y axis vertical: heading undefined.
         let y_up = so3::exp(&Vec3::new(-std::f64::consts::FRAC_PI_2 * 0.999, 0.0, 0.0));
-        let limits = ChartLimits { r33_min: -1.0, heading_norm_min: 0.03 };
-        assert!(matches!(xi_of(&y_up, &limits), Err(ChartError::Heading { .. })));
+        let limits = ChartLimits {
+            r33_min: -1.0,
+            heading_norm_min: 0.03,
+        };
+        assert!(matches!(
+            xi_of(&y_up, &limits),
+            Err(ChartError::Heading { .. })
+        ));
     }
 }

@@ -149,10 +149,22 @@ mod tests {
         let LoopGains { k1, k2 } = g;
         // u = -2k1 y - 2k2 ẏ + x1; ẋ1 = x2 - k1k2 y - k2² ẏ; ẋ2 = -k1² y - k1k2 ẏ.
         Matrix4::new(
-            0.0, 1.0, 0.0, 0.0, //
-            -2.0 * k1, -2.0 * k2, 1.0, 0.0, //
-            -k1 * k2, -k2 * k2, 0.0, 1.0, //
-            -k1 * k1, -k1 * k2, 0.0, 0.0,
+            0.0,
+            1.0,
+            0.0,
+            0.0, //
+            -2.0 * k1,
+            -2.0 * k2,
+            1.0,
+            0.0, //
+            -k1 * k2,
+            -k2 * k2,
+            0.0,
+            1.0, //
+            -k1 * k1,
+            -k1 * k2,
+            0.0,
+            0.0,
         )
     }
 
@@ -169,13 +181,20 @@ mod tests {
 
     #[test]
     fn closed_loop_on_double_integrator_is_squared_second_order() {
-        for g in [LoopGains::new(3.0, 3.4293), LoopGains::new(176.2, 26.5481), LoopGains::new(26.43, 10.282)] {
+        for g in [
+            LoopGains::new(3.0, 3.4293),
+            LoopGains::new(176.2, 26.5481),
+            LoopGains::new(26.43, 10.282),
+        ] {
             let c = char_poly(&continuous_closed_loop(g));
             let LoopGains { k1, k2 } = g;
             // (s² + k2 s + k1)² = s⁴ + 2k2 s³ + (k2² + 2k1) s² + 2k1k2 s + k1²
             let want = [1.0, 2.0 * k2, k2 * k2 + 2.0 * k1, 2.0 * k1 * k2, k1 * k1];
             for (got, want) in c.iter().zip(want) {
-                assert!((got - want).abs() <= 1e-9 * want.abs().max(1.0), "{c:?} vs {want:?}");
+                assert!(
+                    (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+                    "{c:?} vs {want:?}"
+                );
             }
         }
     }

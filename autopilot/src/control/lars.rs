@@ -16,7 +16,10 @@
 
 use super::chart::{chart, ChartLimits};
 use super::compensator::{Compensator, Limit, LoopGains};
-use super::{check_inputs, wrap_pi, ControlError, ControlOutput, Controller, ControllerKind, ReferenceMode, VehicleState};
+use super::{
+    check_inputs, wrap_pi, ControlError, ControlOutput, Controller, ControllerKind, ReferenceMode,
+    VehicleState,
+};
 use mission::FlatOutput;
 use qball::mixer::Allocation;
 use qball::{Airframe, Vec3, Wrench, GRAVITY_MPS2};
@@ -70,19 +73,38 @@ impl Default for LarsConfig {
 impl LarsConfig {
     /// Checks gains and limits; the error names the key.
     pub fn validate(&self) -> Result<(), String> {
-        for (key, g) in [("x", self.x), ("y", self.y), ("z", self.z), ("xi1", self.xi1), ("xi2", self.xi2), ("xi3", self.xi3)] {
+        for (key, g) in [
+            ("x", self.x),
+            ("y", self.y),
+            ("z", self.z),
+            ("xi1", self.xi1),
+            ("xi2", self.xi2),
+            ("xi3", self.xi3),
+        ] {
             if !g.is_valid() {
-                return Err(format!("lars.{key}: k1 and k2 must be finite and > 0 (got k1 = {}, k2 = {})", g.k1, g.k2));
+                return Err(format!(
+                    "lars.{key}: k1 and k2 must be finite and > 0 (got k1 = {}, k2 = {})",
+                    g.k1, g.k2
+                ));
             }
         }
         if !(self.tilt_max_deg > 0.0 && self.tilt_max_deg < 80.0) {
-            return Err(format!("lars.tilt_max_deg: must be in (0, 80) (got {})", self.tilt_max_deg));
+            return Err(format!(
+                "lars.tilt_max_deg: must be in (0, 80) (got {})",
+                self.tilt_max_deg
+            ));
         }
         if !(self.accel_min_frac >= 0.0 && self.accel_min_frac < 1.0) {
-            return Err(format!("lars.accel_min_frac: must be in [0, 1) (got {})", self.accel_min_frac));
+            return Err(format!(
+                "lars.accel_min_frac: must be in [0, 1) (got {})",
+                self.accel_min_frac
+            ));
         }
         if !(self.thrust_max_frac > 0.25 && self.thrust_max_frac <= 1.0) {
-            return Err(format!("lars.thrust_max_frac: must be in (0.25, 1] (got {})", self.thrust_max_frac));
+            return Err(format!(
+                "lars.thrust_max_frac: must be in (0.25, 1] (got {})",
+                self.thrust_max_frac
+            ));
         }
         Ok(())
     }
@@ -131,7 +153,11 @@ impl Lars {
     /// Replaces gains and limits in flight; integrator states are kept.
     pub fn set_config(&mut self, cfg: LarsConfig) {
         self.cfg = cfg;
-        for (c, g) in self.loops.iter_mut().zip([cfg.x, cfg.y, cfg.z, cfg.xi1, cfg.xi2, cfg.xi3]) {
+        for (c, g) in self
+            .loops
+            .iter_mut()
+            .zip([cfg.x, cfg.y, cfg.z, cfg.xi1, cfg.xi2, cfg.xi3])
+        {
             c.set_gains(g);
         }
     }
@@ -164,7 +190,12 @@ impl Controller for Lars {
         ControllerKind::Lars
     }
 
-    fn update(&mut self, state: &VehicleState, sp: &FlatOutput, dt_s: f64) -> Result<ControlOutput, ControlError> {
+    fn update(
+        &mut self,
+        state: &VehicleState,
+        sp: &FlatOutput,
+        dt_s: f64,
+    ) -> Result<ControlOutput, ControlError> {
         check_inputs(state, sp, dt_s)?;
         // The chart first: outside it nothing below is meaningful.
         let cp = chart(&state.rot, &state.rate_radps, &self.inertia, &self.limits)?;
@@ -174,10 +205,13 @@ impl Controller for Lars {
         let full = self.cfg.reference == ReferenceMode::Full;
 
         let e_p = sp.pos_m - state.pos_m;
-        let e_v = if full { sp.vel_mps - state.vel_mps } else { -state.vel_mps };
+        let e_v = if full {
+            sp.vel_mps - state.vel_mps
+        } else {
+            -state.vel_mps
+        };
         let a_ff = if full { sp.acc_mps2 } else { Vec3::zeros() };
         let alloc = self.last_alloc;
-        let thrust_sat = alloc.is_some_and(|a| a.thrust_limited);
 
         // Height: thrust law (9) in acceleration form, h = g + u_z, f = m h / r33.
         let h_max = self.cfg.thrust_max_frac * 4.0 * self.airframe.rotor_max_n * r33 / m;
@@ -185,8 +219,12 @@ impl Controller for Lars {
         let h_wanted = g + self.loops[LoopId::Z as usize].output(e_p.z, e_v.z) + a_ff.z;
         let h = h_wanted.clamp(h_min, h_max.max(h_min));
         let mut z_limit = Limit::from_clamp(h_wanted, h);
-        if thrust_sat && z_limit == Limit::None {
-            z_limit = Limit::Both;
+        if z_limit == Limit::None {
+            // The mixer moved the thrust to make room for roll/pitch: do not wind
+            // the height loop up against a cut, or down against a raise.
+            if let Some(a) = alloc.filter(|a| a.thrust_limited) {
+                z_limit = Limit::from_clamp(0.0, a.thrust_shift_n);
+            }
         }
         self.loops[LoopId::Z as usize].update_limited(e_p.z, e_v.z, dt_s, z_limit);
 
@@ -202,25 +240,48 @@ impl Controller for Lars {
             xi_d = [xi_d[0] * s, xi_d[1] * s];
         }
         for (id, want, k) in [(LoopId::X, ux, 0usize), (LoopId::Y, uy, 1)] {
-            let limit = if tilt_limited { Limit::from_clamp(want, xi_d[k] * h) } else { Limit::None };
+            let limit = if tilt_limited {
+                Limit::from_clamp(want, xi_d[k] * h)
+            } else {
+                Limit::None
+            };
             self.loops[id as usize].update_limited(e_p[k], e_v[k], dt_s, limit);
         }
 
         // Inner loops on ζ = ξ − φ (14), with φ's rates and accelerations as feed-forward.
-        let (ff_rate, ff_acc) = if full { Self::tilt_feed_forward(sp) } else { ([0.0; 2], [0.0; 2]) };
+        let (ff_rate, ff_acc) = if full {
+            Self::tilt_feed_forward(sp)
+        } else {
+            ([0.0; 2], [0.0; 2])
+        };
         let yaw_acc_ff = if full { sp.yaw_acc_radps2 } else { 0.0 };
-        let e_xi = Vec3::new(xi_d[0] - cp.xi.x, xi_d[1] - cp.xi.y, wrap_pi(sp.yaw_rad - cp.xi.z));
+        let e_xi = Vec3::new(
+            xi_d[0] - cp.xi.x,
+            xi_d[1] - cp.xi.y,
+            wrap_pi(sp.yaw_rad - cp.xi.z),
+        );
         let e_xi_dot = Vec3::new(
             ff_rate[0] - cp.xi_dot.x,
             ff_rate[1] - cp.xi_dot.y,
             sp.yaw_rate_radps - cp.xi_dot.z,
         );
-        let rp_limit = if alloc.is_some_and(|a| a.roll_pitch_scale < 1.0) { Limit::Both } else { Limit::None };
-        let yaw_limit = if alloc.is_some_and(|a| a.yaw_scale < 1.0) { Limit::Both } else { Limit::None };
+        let rp_limit = if alloc.is_some_and(|a| a.roll_pitch_scale < 1.0) {
+            Limit::Both
+        } else {
+            Limit::None
+        };
+        let yaw_limit = if alloc.is_some_and(|a| a.yaw_scale < 1.0) {
+            Limit::Both
+        } else {
+            Limit::None
+        };
         let v = Vec3::new(
-            self.loops[LoopId::Xi1 as usize].update_limited(e_xi.x, e_xi_dot.x, dt_s, rp_limit) + ff_acc[0],
-            self.loops[LoopId::Xi2 as usize].update_limited(e_xi.y, e_xi_dot.y, dt_s, rp_limit) + ff_acc[1],
-            self.loops[LoopId::Xi3 as usize].update_limited(e_xi.z, e_xi_dot.z, dt_s, yaw_limit) + yaw_acc_ff,
+            self.loops[LoopId::Xi1 as usize].update_limited(e_xi.x, e_xi_dot.x, dt_s, rp_limit)
+                + ff_acc[0],
+            self.loops[LoopId::Xi2 as usize].update_limited(e_xi.y, e_xi_dot.y, dt_s, rp_limit)
+                + ff_acc[1],
+            self.loops[LoopId::Xi3 as usize].update_limited(e_xi.z, e_xi_dot.z, dt_s, yaw_limit)
+                + yaw_acc_ff,
         );
 
         // Torques from (10): A(R) τ = v − σ.
@@ -231,7 +292,10 @@ impl Controller for Lars {
             return Err(ControlError::NotFinite);
         }
         Ok(ControlOutput {
-            wrench: Wrench { thrust_n, torque_nm },
+            wrench: Wrench {
+                thrust_n,
+                torque_nm,
+            },
             xi_desired: Vec3::new(xi_d[0], xi_d[1], sp.yaw_rad),
             limited: tilt_limited || z_limit != Limit::None,
         })
@@ -260,7 +324,9 @@ mod tests {
     fn hover_at_the_set_point_needs_mg_and_no_torque() {
         let mut c = lars();
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002)
+            .unwrap();
         assert!((out.wrench.thrust_n - 1.4 * GRAVITY_MPS2).abs() < 1e-12);
         assert!(out.wrench.torque_nm.norm() < 1e-12);
     }
@@ -269,22 +335,37 @@ mod tests {
     fn position_error_tilts_towards_the_target() {
         let mut c = lars();
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c.update(&s, &FlatOutput::hold(Vec3::new(1.0, 0.0, 1.0), 0.0), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(Vec3::new(1.0, 0.0, 1.0), 0.0), 0.002)
+            .unwrap();
         // +x needs r13 > 0: a positive pitch torque about body y (rotor 1 at −x up).
         assert!(out.xi_desired.x > 0.0);
         assert!(out.wrench.torque_nm.y > 0.0);
-        let out = c.update(&s, &FlatOutput::hold(Vec3::new(0.0, 1.0, 1.0), 0.0), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(Vec3::new(0.0, 1.0, 1.0), 0.0), 0.002)
+            .unwrap();
         // +y needs r23 > 0: a negative roll torque about body x.
         assert!(out.xi_desired.y > 0.0 && out.wrench.torque_nm.x < 0.0);
-        let out = c.update(&s, &FlatOutput::hold(s.pos_m, 0.5), 0.002).unwrap();
-        assert!(out.wrench.torque_nm.z > 0.0, "positive heading error, positive yaw torque");
+        let out = c
+            .update(&s, &FlatOutput::hold(s.pos_m, 0.5), 0.002)
+            .unwrap();
+        assert!(
+            out.wrench.torque_nm.z > 0.0,
+            "positive heading error, positive yaw torque"
+        );
     }
 
     #[test]
     fn tilt_is_limited() {
         let mut c = lars();
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c.update(&s, &FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0), 0.002).unwrap();
+        let out = c
+            .update(
+                &s,
+                &FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0),
+                0.002,
+            )
+            .unwrap();
         let tilt = out.xi_desired.x.hypot(out.xi_desired.y).atan().to_degrees();
         assert!((tilt - 35.0).abs() < 1e-9 && out.limited);
     }
@@ -294,12 +375,21 @@ mod tests {
         let mut c = lars();
         let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
         s.rot = so3::exp(&Vec3::new(1.5, 0.0, 0.0));
-        assert!(matches!(c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002), Err(ControlError::Chart(_))));
+        assert!(matches!(
+            c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002),
+            Err(ControlError::Chart(_))
+        ));
         s.rot = Mat3::identity();
         s.vel_mps.x = f64::NAN;
-        assert_eq!(c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002), Err(ControlError::NotFinite));
+        assert_eq!(
+            c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002),
+            Err(ControlError::NotFinite)
+        );
         s.vel_mps.x = 0.0;
-        assert_eq!(c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.0), Err(ControlError::BadPeriod(0.0)));
+        assert_eq!(
+            c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.0),
+            Err(ControlError::BadPeriod(0.0))
+        );
     }
 
     #[test]
@@ -312,9 +402,19 @@ mod tests {
         let sp = FlatOutput::hold(Vec3::new(0.0, 0.0, 1.2), 0.2);
         let before = c.loops;
         let out = c.update(&s, &sp, 0.002).unwrap();
-        let cp = chart(&s.rot, &s.rate_radps, &Vec3::from(Airframe::default().inertia_kgm2), &ChartLimits::default()).unwrap();
+        let cp = chart(
+            &s.rot,
+            &s.rate_radps,
+            &Vec3::from(Airframe::default().inertia_kgm2),
+            &ChartLimits::default(),
+        )
+        .unwrap();
         let xi_dd = cp.a * out.wrench.torque_nm + cp.sigma;
-        let e = Vec3::new(out.xi_desired.x - cp.xi.x, out.xi_desired.y - cp.xi.y, wrap_pi(0.2 - cp.xi.z));
+        let e = Vec3::new(
+            out.xi_desired.x - cp.xi.x,
+            out.xi_desired.y - cp.xi.y,
+            wrap_pi(0.2 - cp.xi.z),
+        );
         let want = Vec3::new(
             before[3].output(e.x, -cp.xi_dot.x),
             before[4].output(e.y, -cp.xi_dot.y),

@@ -118,7 +118,11 @@ pub trait Controller: Send {
     fn reset(&mut self);
 }
 
-pub(crate) fn check_inputs(state: &VehicleState, sp: &FlatOutput, dt_s: f64) -> Result<(), ControlError> {
+pub(crate) fn check_inputs(
+    state: &VehicleState,
+    sp: &FlatOutput,
+    dt_s: f64,
+) -> Result<(), ControlError> {
     if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 1.0) {
         return Err(ControlError::BadPeriod(dt_s));
     }

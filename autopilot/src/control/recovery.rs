@@ -15,7 +15,10 @@ pub fn level_wrench(state: &VehicleState, airframe: &Airframe) -> Wrench {
     let r = &state.rot;
     let finite = r.iter().all(|x| x.is_finite()) && state.rate_radps.iter().all(|x| x.is_finite());
     if !finite {
-        return Wrench { thrust_n: airframe.mass_kg * GRAVITY_MPS2 * 0.8, torque_nm: Vec3::zeros() };
+        return Wrench {
+            thrust_n: airframe.mass_kg * GRAVITY_MPS2 * 0.8,
+            torque_nm: Vec3::zeros(),
+        };
     }
     let heading = r[(1, 0)].atan2(r[(0, 0)]);
     let heading = if heading.is_finite() { heading } else { 0.0 };

@@ -15,7 +15,10 @@
 //! Heading: b2c is chosen so that atan2(−r12, r22) of R_c equals the commanded
 //! heading exactly, the same definition as LARS's ξ3, so both fly the same yaw.
 
-use super::{check_inputs, ControlError, ControlOutput, Controller, ControllerKind, ReferenceMode, VehicleState};
+use super::{
+    check_inputs, ControlError, ControlOutput, Controller, ControllerKind, ReferenceMode,
+    VehicleState,
+};
 use mission::FlatOutput;
 use qball::{so3, Airframe, Mat3, Vec3, Wrench, GRAVITY_MPS2};
 use serde::{Deserialize, Serialize};
@@ -89,17 +92,28 @@ impl RgtcConfig {
                 return Err(format!("rgtc.{k}: must be finite and > 0 (got {v})"));
             }
         }
-        let non_negative = [("c1", self.c1), ("c2", self.c2), ("delta_x_n", self.delta_x_n), ("delta_r_nm", self.delta_r_nm)];
+        let non_negative = [
+            ("c1", self.c1),
+            ("c2", self.c2),
+            ("delta_x_n", self.delta_x_n),
+            ("delta_r_nm", self.delta_r_nm),
+        ];
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("rgtc.{k}: must be finite and >= 0 (got {v})"));
             }
         }
         if !(self.tilt_max_deg > 0.0 && self.tilt_max_deg < 80.0) {
-            return Err(format!("rgtc.tilt_max_deg: must be in (0, 80) (got {})", self.tilt_max_deg));
+            return Err(format!(
+                "rgtc.tilt_max_deg: must be in (0, 80) (got {})",
+                self.tilt_max_deg
+            ));
         }
         if !(self.thrust_max_frac > 0.25 && self.thrust_max_frac <= 1.0) {
-            return Err(format!("rgtc.thrust_max_frac: must be in (0.25, 1] (got {})", self.thrust_max_frac));
+            return Err(format!(
+                "rgtc.thrust_max_frac: must be in (0.25, 1] (got {})",
+                self.thrust_max_frac
+            ));
         }
         Ok(())
     }
@@ -150,7 +164,12 @@ impl Controller for Rgtc {
         ControllerKind::Rgtc
     }
 
-    fn update(&mut self, state: &VehicleState, sp: &FlatOutput, dt_s: f64) -> Result<ControlOutput, ControlError> {
+    fn update(
+        &mut self,
+        state: &VehicleState,
+        sp: &FlatOutput,
+        dt_s: f64,
+    ) -> Result<ControlOutput, ControlError> {
         check_inputs(state, sp, dt_s)?;
         let c = &self.cfg;
         let m = self.airframe.mass_kg;
@@ -159,7 +178,11 @@ impl Controller for Rgtc {
         let e3 = Vec3::z();
 
         let e_x = state.pos_m - sp.pos_m;
-        let e_v = if full { state.vel_mps - sp.vel_mps } else { state.vel_mps };
+        let e_v = if full {
+            state.vel_mps - sp.vel_mps
+        } else {
+            state.vel_mps
+        };
         let e_a = e_v + e_x * (c.c1 / m);
         let mu_x = robust_term(&e_a, c.delta_x_n, c.eps_x);
         let a_ff = if full { sp.acc_mps2 } else { Vec3::zeros() };
@@ -194,7 +217,11 @@ impl Controller for Rgtc {
             let n = acc.norm().max(0.2 * g);
             let b = acc / n;
             let b_dot = (sp.jerk_mps3 - b * b.dot(&sp.jerk_mps3)) / n;
-            Vec3::new(-rc.column(1).dot(&b_dot), rc.column(0).dot(&b_dot), sp.yaw_rate_radps)
+            Vec3::new(
+                -rc.column(1).dot(&b_dot),
+                rc.column(0).dot(&b_dot),
+                sp.yaw_rate_radps,
+            )
         } else {
             Vec3::new(0.0, 0.0, sp.yaw_rate_radps)
         };
@@ -208,12 +235,16 @@ impl Controller for Rgtc {
         let e_b = e_w + e_r.component_div(j) * c.c2;
         let mu_r = robust_term(&e_b, c.delta_r_nm, c.eps_r);
         let jw = j.component_mul(w);
-        let torque_nm = -e_r * c.k_r - e_w * c.k_omega - mu_r + w.cross(&jw) - j.component_mul(&w.cross(&rt_rc_wc));
+        let torque_nm = -e_r * c.k_r - e_w * c.k_omega - mu_r + w.cross(&jw)
+            - j.component_mul(&w.cross(&rt_rc_wc));
         if !(thrust_n.is_finite() && torque_nm.iter().all(|t| t.is_finite())) {
             return Err(ControlError::NotFinite);
         }
         Ok(ControlOutput {
-            wrench: Wrench { thrust_n, torque_nm },
+            wrench: Wrench {
+                thrust_n,
+                torque_nm,
+            },
             xi_desired: Vec3::new(b3c.x / b3c.z, b3c.y / b3c.z, sp.yaw_rad),
             limited,
         })
@@ -244,7 +275,9 @@ mod tests {
     fn hover_needs_mg_and_no_torque() {
         let mut c = Rgtc::new(RgtcConfig::default(), Airframe::default());
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c.update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002)
+            .unwrap();
         assert!((out.wrench.thrust_n - 1.4 * GRAVITY_MPS2).abs() < 1e-12);
         assert!(out.wrench.torque_nm.norm() < 1e-12);
     }
@@ -262,9 +295,13 @@ mod tests {
     fn error_directions() {
         let mut c = Rgtc::new(RgtcConfig::default(), Airframe::default());
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c.update(&s, &FlatOutput::hold(Vec3::new(1.0, 0.0, 1.0), 0.0), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(Vec3::new(1.0, 0.0, 1.0), 0.0), 0.002)
+            .unwrap();
         assert!(out.xi_desired.x > 0.0 && out.wrench.torque_nm.y > 0.0);
-        let out = c.update(&s, &FlatOutput::hold(s.pos_m, 0.5), 0.002).unwrap();
+        let out = c
+            .update(&s, &FlatOutput::hold(s.pos_m, 0.5), 0.002)
+            .unwrap();
         assert!(out.wrench.torque_nm.z > 0.0);
     }
 }

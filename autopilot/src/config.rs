@@ -1,0 +1,151 @@
+//! The one typed configuration tree: the simulated vehicle (`sim`, owned by the
+//! `sitl` crate) and the autopilot (`autopilot`). Defaults are the paper's values;
+//! unknown keys are errors; `validate` names the offending key.
+
+use crate::control::{ControllerKind, LarsConfig, RgtcConfig};
+use crate::estimator::EstimatorConfig;
+use qball::Airframe;
+use serde::{Deserialize, Serialize};
+
+/// Everything the autopilot itself is configured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotConfig {
+    /// Control loop rate, Hz. Choice: 500 Hz, the gyro's rate: the inner ξ loops
+    /// keep most of their continuous phase margin (docs/margins.md); the lab ran
+    /// everything at 100 Hz, which `autopilot repro --lab-rates` reproduces.
+    pub control_rate_hz: f64,
+    /// Which controller flies.
+    pub controller: ControllerKind,
+    /// LARS gains (Table 1) and limits.
+    pub lars: LarsConfig,
+    /// RGTC parameters (Table 2) and limits.
+    pub rgtc: RgtcConfig,
+    /// State estimator.
+    pub estimator: EstimatorConfig,
+    /// The model the controllers believe: nominal (26).
+    pub airframe: Airframe,
+}
+
+impl Default for AutopilotConfig {
+    fn default() -> Self {
+        Self {
+            control_rate_hz: 500.0,
+            controller: ControllerKind::Lars,
+            lars: LarsConfig::default(),
+            rgtc: RgtcConfig::default(),
+            estimator: EstimatorConfig::default(),
+            airframe: Airframe::default(),
+        }
+    }
+}
+
+impl AutopilotConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.control_rate_hz.is_finite()
+            && self.control_rate_hz >= 10.0
+            && self.control_rate_hz <= 10_000.0)
+        {
+            return Err(format!(
+                "autopilot.control_rate_hz: must be in [10, 10000] (got {})",
+                self.control_rate_hz
+            ));
+        }
+        self.lars.validate().map_err(|e| format!("autopilot.{e}"))?;
+        self.rgtc.validate().map_err(|e| format!("autopilot.{e}"))?;
+        self.estimator
+            .validate()
+            .map_err(|e| format!("autopilot.{e}"))?;
+        self.airframe
+            .validate()
+            .map_err(|e| format!("autopilot.airframe.{e}"))?;
+        Ok(())
+    }
+}
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The simulated vehicle: plant, actual model, actuators, sensors.
+    pub sim: sitl::SimConfig,
+    /// The autopilot.
+    pub autopilot: AutopilotConfig,
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Parse(String),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl Config {
+    /// Parses and validates a TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.sim
+            .validate()
+            .map_err(|e| ConfigError::Invalid(format!("sim.{e}")))?;
+        self.autopilot.validate().map_err(ConfigError::Invalid)?;
+        Ok(())
+    }
+
+    /// The effective configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self)
+            .unwrap_or_else(|e| format!("# cannot print configuration: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_round_trip_through_toml() {
+        let cfg = Config::default();
+        let back = Config::from_toml_str(&cfg.to_toml()).unwrap();
+        assert_eq!(back, cfg);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let e = Config::from_toml_str("[autopilot]\ncontrol_rat_hz = 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("control_rat_hz"), "{e}");
+        let e = Config::from_toml_str("[autopilot.lars.x]\nk1 = -1.0\nk2 = 1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("autopilot.lars.x"), "{e}");
+        let e = Config::from_toml_str("[autopilot]\ncontrol_rate_hz = \"fast\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("control_rate_hz"), "{e}");
+    }
+}

@@ -1,0 +1,247 @@
+//! `autopilot`: the command-line shell around the pure core.
+//!
+//! Subcommands (this build): `repro` (Tables 4 and 5), `fly-inprocess` (a mission
+//! file in one process), `margins` (discrete loop margins), `config --print`.
+
+use autopilot::analysis::margins::{margins, Margins};
+use autopilot::config::Config;
+use autopilot::control::{ControllerKind, LoopGains, ReferenceMode};
+use autopilot::sim::{fly, repro};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "autopilot",
+    version,
+    about = "LARS quadrotor autopilot (Satici, Poonawala, Spong 2013) and its in-process simulator"
+)]
+struct Cli {
+    /// Configuration file (TOML); unknown keys are errors. Defaults: the paper's values.
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum RefArg {
+    Position,
+    Full,
+    Both,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum CtrlArg {
+    Lars,
+    Rgtc,
+}
+
+impl From<CtrlArg> for ControllerKind {
+    fn from(c: CtrlArg) -> Self {
+        match c {
+            CtrlArg::Lars => ControllerKind::Lars,
+            CtrlArg::Rgtc => ControllerKind::Rgtc,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
+    Repro {
+        /// Print one JSON array, one object per row.
+        #[arg(long)]
+        json: bool,
+        /// Which reference feed-forward to fly (the paper: position).
+        #[arg(long, value_enum, default_value = "position")]
+        reference: RefArg,
+        /// Run everything at the lab's 100 Hz (control, gyro and motion capture).
+        #[arg(long)]
+        lab_rates: bool,
+    },
+    /// Fly one mission file in one process and print per-phase tracking errors.
+    FlyInprocess {
+        /// Mission file (TOML), e.g. mission/missions/appendix-b-lissajous.toml.
+        mission: PathBuf,
+        #[arg(long, value_enum)]
+        controller: Option<CtrlArg>,
+        /// Seed of the sensor noise and gusts.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Discrete-time margins of every LARS loop at candidate control rates.
+    Margins {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the effective configuration.
+    Config {
+        /// Print it as TOML (with every default filled in).
+        #[arg(long)]
+        print: bool,
+    },
+}
+
+fn load_config(path: &Option<PathBuf>) -> Result<Config, String> {
+    match path {
+        Some(p) => Config::from_path(p).map_err(|e| e.to_string()),
+        None => Ok(Config::default()),
+    }
+}
+
+fn lab_rates(cfg: &mut Config) {
+    cfg.autopilot.control_rate_hz = 100.0;
+    cfg.sim.sensors.imu_rate_hz = 100.0;
+    cfg.sim.sensors.mocap_rate_hz = 100.0;
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode, String> {
+    let mut cfg = load_config(&cli.config)?;
+    match cli.cmd {
+        Cmd::Repro {
+            json,
+            reference,
+            lab_rates: lab,
+        } => {
+            if lab {
+                lab_rates(&mut cfg);
+            }
+            let refs: Vec<ReferenceMode> = match reference {
+                RefArg::Position => vec![ReferenceMode::Position],
+                RefArg::Full => vec![ReferenceMode::Full],
+                RefArg::Both => vec![ReferenceMode::Position, ReferenceMode::Full],
+            };
+            let started = Instant::now();
+            let mut rows = Vec::new();
+            for r in refs {
+                for sc in repro::paper_scenarios(r) {
+                    rows.push(repro::run(&cfg, &sc).map_err(|e| e.to_string())?);
+                }
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+                );
+            } else {
+                print!("{}", repro::format_tables(&rows));
+                println!(
+                    "control {} Hz, gyro {} Hz, motion capture {} Hz, physics {} Hz, seed {}; {} rows in {:.2} s wall",
+                    cfg.autopilot.control_rate_hz,
+                    cfg.sim.sensors.imu_rate_hz,
+                    cfg.sim.sensors.mocap_rate_hz,
+                    cfg.sim.physics_rate_hz,
+                    repro::REPRO_SEED,
+                    rows.len(),
+                    started.elapsed().as_secs_f64()
+                );
+            }
+            let diverged = rows.iter().filter(|r| r.diverged).count();
+            Ok(if diverged > 0 {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Cmd::FlyInprocess {
+            mission,
+            controller,
+            seed,
+            json,
+        } => {
+            if let Some(c) = controller {
+                cfg.autopilot.controller = c.into();
+            }
+            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let started = Instant::now();
+            let report = fly::fly(&cfg, &file, seed, |_| {}).map_err(|e| e.to_string())?;
+            let wall = started.elapsed().as_secs_f64();
+            let out = fly::FlyOutput::new(report, wall);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+                );
+            } else {
+                print!("{}", out.to_text());
+            }
+            Ok(if out.report.completed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Cmd::Margins { json } => {
+            let l = &cfg.autopilot.lars;
+            let loops: [(&str, LoopGains); 6] = [
+                ("x", l.x),
+                ("y", l.y),
+                ("z", l.z),
+                ("xi1", l.xi1),
+                ("xi2", l.xi2),
+                ("xi3", l.xi3),
+            ];
+            let mut all: Vec<(String, Margins)> = Vec::new();
+            for (name, g) in loops {
+                for rate in [100.0, 200.0, 250.0, 500.0, 1000.0] {
+                    for delay in [0, 1] {
+                        all.push((name.to_string(), margins(g, rate, delay)));
+                    }
+                }
+            }
+            if json {
+                let v: Vec<_> = all
+                    .iter()
+                    .map(|(n, m)| serde_json::json!({"loop": n, "margins": m}))
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+                );
+            } else {
+                println!("loop  rate_Hz delay  crossover_rad/s  PM_deg  GM_dB  delay_margin_ms  min|1+L|  rho   stable");
+                for (n, m) in &all {
+                    println!(
+                        "{n:<5} {:>7} {:>5} {:>16.2} {:>7.1} {:>6.1} {:>16.2} {:>9.3} {:>5.3} {}",
+                        m.rate_hz,
+                        m.delay_samples,
+                        m.crossover_radps,
+                        m.phase_margin_deg,
+                        m.gain_margin_db,
+                        m.delay_margin_ms,
+                        m.modulus_margin,
+                        m.spectral_radius,
+                        if m.spectral_radius < 1.0 { "yes" } else { "NO" }
+                    );
+                }
+                println!("(loop model: compensator (25) + ZOH + 37.5 rad/s actuator + double integrator; outer loops assume an ideal inner loop)");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Config { print } => {
+            if print {
+                print!("{}", cfg.to_toml());
+            } else {
+                println!("configuration is valid; use --print to show it");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
