@@ -52,6 +52,10 @@ pub struct TakeoffSpec {
     pub hover_s: f64,
     /// Hover counts once |p − p_hover| ≤ this, m. Default 0.05.
     pub tolerance_m: f64,
+    /// If the vehicle is still outside the tolerance this long after the climb
+    /// ends, the hover starts anyway, s. Default 10: a controller with a steady
+    /// offset (RGTC's several cm, Table 4) must not hang the mission forever.
+    pub settle_timeout_s: f64,
 }
 
 impl Default for TakeoffSpec {
@@ -61,6 +65,7 @@ impl Default for TakeoffSpec {
             climb_rate_mps: 0.5,
             hover_s: 3.0,
             tolerance_m: 0.05,
+            settle_timeout_s: 10.0,
         }
     }
 }
@@ -196,6 +201,7 @@ impl Plan {
         positive("plan.takeoff.climb_rate_mps", t.climb_rate_mps)?;
         non_negative("plan.takeoff.hover_s", t.hover_s)?;
         positive("plan.takeoff.tolerance_m", t.tolerance_m)?;
+        non_negative("plan.takeoff.settle_timeout_s", t.settle_timeout_s)?;
 
         let tr = &self.transfer;
         if let Some(d) = tr.duration_s {

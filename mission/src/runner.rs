@@ -238,7 +238,9 @@ impl MissionRunner {
             } => {
                 let hover = self.climb.end().pos_m;
                 let within = (obs.pos_m - hover).norm() <= plan.takeoff.tolerance_m;
-                (t >= self.climb.duration_s() && within).then_some(State::Takeoff {
+                let climbed = self.climb.duration_s();
+                let timed_out = t >= climbed + plan.takeoff.settle_timeout_s;
+                (t >= climbed && (within || timed_out)).then_some(State::Takeoff {
                     hover_since_s: Some(t),
                 })
             }
@@ -710,8 +712,32 @@ mod tests {
     }
 
     #[test]
+    fn hover_times_out_when_the_vehicle_never_settles() {
+        let plan = circle_plan();
+        let mut r = MissionRunner::new(plan, Vector3::zeros(), 0.0).expect("valid");
+        let stuck = VehicleObs {
+            pos_m: Vector3::new(0.0, 0.0, 0.8),
+            vel_mps: Vector3::zeros(),
+            landed: false,
+        };
+        let hover_from = r.climb_duration_s() + plan.takeoff.settle_timeout_s;
+        let mut t = 0.0;
+        while t < hover_from + plan.takeoff.hover_s - 0.05 {
+            assert_eq!(r.update(t, &stuck).phase, Phase::Takeoff, "t = {t}");
+            t += 0.01;
+        }
+        assert_eq!(
+            r.update(hover_from + plan.takeoff.hover_s + 0.01, &stuck)
+                .phase,
+            Phase::Transfer
+        );
+    }
+
+    #[test]
     fn hover_waits_for_tolerance() {
-        let mut r = MissionRunner::new(circle_plan(), Vector3::zeros(), 0.0).expect("valid");
+        let mut plan = circle_plan();
+        plan.takeoff.settle_timeout_s = 1e6;
+        let mut r = MissionRunner::new(plan, Vector3::zeros(), 0.0).expect("valid");
         // Vehicle stuck 0.1 m below the hover point (> 0.05 m tolerance).
         let stuck = VehicleObs {
             pos_m: Vector3::new(0.0, 0.0, 0.9),

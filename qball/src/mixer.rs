@@ -19,6 +19,12 @@ pub const ROTOR_DIRECTION: [[f64; 3]; 4] = [
     [0.0, 1.0, 0.0],
 ];
 
+/// Largest fraction of the requested collective thrust the allocator may add or
+/// remove to make room for roll/pitch torque. Choice: 15 %, which keeps a hover
+/// above 0.85 g of lift while still letting small attitude corrections through
+/// untouched near the rotor limits.
+pub const THRUST_SHIFT_MAX_FRAC: f64 = 0.15;
+
 /// Total thrust and body torques.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Wrench {
@@ -103,12 +109,16 @@ impl Mixer {
         [y, -x, -y, x]
     }
 
-    /// Saturating inverse of (6) with priority roll/pitch > thrust > yaw.
+    /// Saturating inverse of (6): roll/pitch first, but the collective thrust may
+    /// move by at most [`THRUST_SHIFT_MAX_FRAC`] of the request to make room for
+    /// them; beyond that roll/pitch torque is scaled down. Yaw is shed first.
     ///
-    /// Why this order: the position loops act through the tilt, so losing roll or
-    /// pitch authority loses the vehicle; thrust is next because height is
-    /// recovered quickly; yaw is the least coupled axis and is shed first (the
-    /// same order as PX4's multicopter allocator without air-mode).
+    /// Why: the position loops act through the tilt, so roll and pitch authority
+    /// matters most; but giving it unlimited priority lets a large attitude step
+    /// cut the thrust below the weight for as long as the step saturates, and the
+    /// vehicle drops (a 1 m lateral step at 0.5 m height hit the floor that way).
+    /// Bounding the thrust shift keeps height while the tilt catches up. Yaw is the
+    /// least coupled axis (as in PX4's allocator without air-mode).
     pub fn allocate(&self, w: &Wrench, rotor_max_n: f64) -> Allocation {
         let f_max = rotor_max_n.max(0.0);
         let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
@@ -118,21 +128,36 @@ impl Mixer {
             finite(w.torque_nm.z),
         );
         let mut rp = self.roll_pitch_part(&torque);
-        let rp_min = rp.iter().copied().fold(f64::INFINITY, f64::min);
-        let rp_max = rp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let rp_min = rp.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+        let rp_max = rp
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .max(0.0);
+
+        // The common part c must keep every rotor in [0, f_max] and stay within
+        // the allowed shift of the (clamped) request.
+        let wanted = finite(w.thrust_n) / 4.0;
+        let request = wanted.clamp(0.0, f_max);
+        let c_lo = request * (1.0 - THRUST_SHIFT_MAX_FRAC);
+        let c_hi = (request * (1.0 + THRUST_SHIFT_MAX_FRAC)).min(f_max);
+        // Largest s ≤ 1 with [−s·rp_min, f_max − s·rp_max] meeting [c_lo, c_hi].
+        let mut roll_pitch_scale: f64 = 1.0;
+        if rp_min < 0.0 {
+            roll_pitch_scale = roll_pitch_scale.min(c_hi / -rp_min);
+        }
+        if rp_max > 0.0 {
+            roll_pitch_scale = roll_pitch_scale.min((f_max - c_lo) / rp_max);
+        }
         let range = rp_max - rp_min;
-        let roll_pitch_scale = if range > f_max && range > 0.0 {
-            f_max / range
-        } else {
-            1.0
-        };
+        if range > 0.0 {
+            roll_pitch_scale = roll_pitch_scale.min(f_max / range);
+        }
+        let roll_pitch_scale = roll_pitch_scale.clamp(0.0, 1.0);
         rp.iter_mut().for_each(|d| *d *= roll_pitch_scale);
         let (rp_min, rp_max) = (rp_min * roll_pitch_scale, rp_max * roll_pitch_scale);
-
-        // The common part c must keep every rotor in [0, f_max].
-        let wanted = finite(w.thrust_n) / 4.0;
-        let lo = -rp_min;
-        let hi = f_max - rp_max;
+        let lo = (-rp_min).max(c_lo);
+        let hi = (f_max - rp_max).min(c_hi);
         let c = wanted.clamp(lo, hi.max(lo));
         let thrust_limited = (c - wanted).abs() > 1e-12;
 
@@ -257,6 +282,23 @@ mod tests {
         assert!(!a.thrust_limited);
         assert_relative_eq!(a.achieved.thrust_n, 14.0, epsilon = 1e-12);
         assert_relative_eq!(a.achieved.torque_nm.x, 0.3, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn a_huge_attitude_request_cannot_cut_thrust_below_the_allowed_shift() {
+        let m = mixer();
+        let w = Wrench {
+            thrust_n: 14.0,
+            torque_nm: Vec3::new(0.0, 7.0, 0.0),
+        };
+        let a = m.allocate(&w, 6.0);
+        assert!(a.roll_pitch_scale < 1.0);
+        assert!(
+            a.achieved.thrust_n >= 14.0 * (1.0 - THRUST_SHIFT_MAX_FRAC) - 1e-9,
+            "{a:?}"
+        );
+        assert!(a.achieved.torque_nm.y > 0.0, "still pitches the right way");
+        assert!(a.forces_n.iter().all(|f| (0.0..=6.0).contains(f)));
     }
 
     #[test]

@@ -41,7 +41,8 @@ pub struct LarsConfig {
     pub xi2: LoopGains,
     /// ξ3 (heading) loop (Table 1): k1 = 26.43, k2 = 10.282.
     pub xi3: LoopGains,
-    /// Which parts of the set-point are used (the paper: position only).
+    /// Which parts of the set-point are used. Default: full feed-forward (a mission
+    /// flies what it is told); `autopilot repro` flies the paper's position-only mode.
     pub reference: ReferenceMode,
     /// Largest commanded tilt, deg. Choice: 35° (PX4's default MPC_TILTMAX_AIR is 45°).
     pub tilt_max_deg: f64,
@@ -62,7 +63,7 @@ impl Default for LarsConfig {
             xi1: LoopGains::new(176.2, 26.5481),
             xi2: LoopGains::new(176.2, 26.5481),
             xi3: LoopGains::new(26.43, 10.282),
-            reference: ReferenceMode::Position,
+            reference: ReferenceMode::Full,
             tilt_max_deg: 35.0,
             accel_min_frac: 0.2,
             thrust_max_frac: 0.9,

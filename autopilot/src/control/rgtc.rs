@@ -48,7 +48,7 @@ pub struct RgtcConfig {
     pub delta_x_n: f64,
     /// Bound δ_R on the moment uncertainty, N·m. Choice: 0.05 N·m.
     pub delta_r_nm: f64,
-    /// Which parts of the set-point are used.
+    /// Which parts of the set-point are used. Default: full feed-forward, as LARS.
     pub reference: ReferenceMode,
     /// Largest commanded tilt, deg (choice, as LARS: 35°).
     pub tilt_max_deg: f64,
@@ -69,7 +69,7 @@ impl Default for RgtcConfig {
             eps_r: 0.04,
             delta_x_n: 0.3,
             delta_r_nm: 0.05,
-            reference: ReferenceMode::Position,
+            reference: ReferenceMode::Full,
             tilt_max_deg: 35.0,
             thrust_max_frac: 0.9,
         }

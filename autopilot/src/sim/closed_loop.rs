@@ -136,6 +136,13 @@ impl ClosedLoop {
         self.recovery_ticks
     }
 
+    /// Clears the controller's integrators: the shell calls this while the
+    /// vehicle sits on the floor, where no loop can act and any integrator would
+    /// only wind up (PX4 does the same while its land detector says landed).
+    pub fn reset_controller(&mut self) {
+        self.controller.reset();
+    }
+
     /// The current estimate.
     pub fn estimate(&self) -> Option<VehicleState> {
         self.estimator.state(self.plant.time_us())

@@ -65,6 +65,8 @@ impl LandDetector {
     const HEIGHT_M: f64 = 0.03;
     const SPEED_MPS: f64 = 0.25;
     const DWELL_US: u64 = 300_000;
+    /// Height above the floor that counts as airborne (integrators enabled), m.
+    const AIRBORNE_M: f64 = 0.05;
 
     fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
         if pos.z - self.ground_z_m < Self::HEIGHT_M && vel.z.abs() < Self::SPEED_MPS {
@@ -112,6 +114,8 @@ pub fn fly(
         + file.plan.track.duration_s
         + 120.0;
     let mut completed = false;
+    // On the floor until the estimate is clearly above it; back on it once landed.
+    let mut airborne = false;
     loop {
         let t_us = sim.time_us();
         let t = t_us as f64 * 1e-6;
@@ -120,6 +124,11 @@ pub fn fly(
         }
         if let Some(est) = sim.estimate() {
             let landed = detector.update(t_us, &est.pos_m, &est.vel_mps);
+            if est.pos_m.z - detector.ground_z_m > LandDetector::AIRBORNE_M {
+                airborne = true;
+            } else if landed {
+                airborne = false;
+            }
             last_obs = VehicleObs {
                 pos_m: est.pos_m,
                 vel_mps: est.vel_mps,
@@ -134,6 +143,9 @@ pub fn fly(
         }
         if !cmd.motors_on && touchdown.is_none() {
             touchdown = Some(sim.plant().state().pos_m);
+        }
+        if !airborne {
+            sim.reset_controller();
         }
         let tick = sim.tick(&cmd.setpoint, cmd.motors_on);
         on_tick(&tick);
