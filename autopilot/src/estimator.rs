@@ -195,7 +195,9 @@ impl Estimator {
             let from = t_prev.max(t_mocap);
             if time_us > from {
                 let dt = (time_us - from) as f64 * 1e-6;
-                self.rot = so3::orthonormalize(&(self.rot * so3::exp(&(self.rate_radps * dt))));
+                // A product of rotations stays on SO(3) to rounding; every mocap fix
+                // resets R, so no re-orthonormalisation is needed here.
+                self.rot *= so3::exp(&(self.rate_radps * dt));
             }
         }
         self.rate_radps = gyro_radps;

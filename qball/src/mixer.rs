@@ -103,9 +103,9 @@ impl Mixer {
 
     /// Per-rotor force differences that produce τx and τy with zero net thrust.
     fn roll_pitch_part(&self, torque_nm: &Vec3) -> [f64; 4] {
-        let two_l = 2.0 * self.arm_m;
-        let x = torque_nm.x / two_l;
-        let y = torque_nm.y / two_l;
+        let half_inv_l = 0.5 / self.arm_m;
+        let x = torque_nm.x * half_inv_l;
+        let y = torque_nm.y * half_inv_l;
         [y, -x, -y, x]
     }
 

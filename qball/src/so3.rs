@@ -12,9 +12,25 @@ pub fn vee(m: &Mat3) -> Vec3 {
     Vec3::new(m[(2, 1)], m[(0, 2)], m[(1, 0)])
 }
 
-/// Exponential map: the rotation by |w| rad about w/|w|.
+/// Exponential map: the rotation by |w| rad about w/|w| (Rodrigues' formula).
+///
+/// Below 1e-3 rad (one gyro step) the coefficients come from their Taylor series,
+/// exact to ~1e-22, which avoids a sin/cos in the estimator's hot loop.
 pub fn exp(w: &Vec3) -> Mat3 {
-    nalgebra::Rotation3::new(*w).into_inner()
+    let t2 = w.norm_squared();
+    let (a, b) = if t2 < 1e-6 {
+        // sin θ/θ and (1 − cos θ)/θ².
+        (
+            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
+            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
+        )
+    } else {
+        let t = t2.sqrt();
+        let (s, c) = t.sin_cos();
+        (s / t, (1.0 - c) / t2)
+    };
+    let k = hat(w);
+    Mat3::identity() + k * a + k * k * b
 }
 
 /// Nearest rotation by Gram-Schmidt on the columns (x first, then y, z = x × y).
@@ -30,6 +46,15 @@ pub fn orthonormalize(r: &Mat3) -> Mat3 {
     let y = y / y.norm();
     let z = x.cross(&y);
     Mat3::from_columns(&[x, y, z])
+}
+
+/// Orthogonality defect |x·x − 1| + |y·y − 1| + |x·y| of the first two columns:
+/// cheap (no square root), so a hot loop can re-orthonormalise only when needed.
+#[inline]
+pub fn orthogonality_defect(r: &Mat3) -> f64 {
+    let x = r.column(0);
+    let y = r.column(1);
+    (x.dot(&x) - 1.0).abs() + (y.dot(&y) - 1.0).abs() + x.dot(&y).abs()
 }
 
 /// Rotation from three body-fixed marker vectors as in section V (Fig. 9):
@@ -77,6 +102,26 @@ mod tests {
         assert_relative_eq!(fixed.transpose() * fixed, Mat3::identity(), epsilon = 1e-12);
         assert_relative_eq!(fixed.determinant(), 1.0, epsilon = 1e-12);
         assert!(angle_between(&fixed, &r) < 1e-5);
+    }
+
+    #[test]
+    fn exp_matches_nalgebra_on_both_branches() {
+        for w in [
+            Vec3::new(1e-5, -2e-5, 3e-6),
+            Vec3::new(4e-4, 5e-4, -3e-4),
+            Vec3::new(0.3, -1.2, 2.0),
+        ] {
+            let want = nalgebra::Rotation3::new(w).into_inner();
+            assert_relative_eq!(exp(&w), want, epsilon = 1e-15);
+        }
+        assert_eq!(exp(&Vec3::zeros()), Mat3::identity());
+    }
+
+    #[test]
+    fn defect_measures_drift() {
+        let r = exp(&Vec3::new(0.4, -0.3, 1.1));
+        assert!(orthogonality_defect(&r) < 1e-15);
+        assert!(orthogonality_defect(&(r * 1.001)) > 1e-3);
     }
 
     #[test]

@@ -142,7 +142,11 @@ impl Plant {
             self.state
         } else {
             let mut b = next.body;
-            b.rot = orthonormalize(&b.rot);
+            // RK4 drifts off SO(3) by ~(ω dt)⁵ per step: repair only past 1e-13, which
+            // keeps R orthonormal to 1e-12 and skips two square roots on most steps.
+            if qball::so3::orthogonality_defect(&b.rot) > 1e-13 {
+                b.rot = orthonormalize(&b.rot);
+            }
             b
         };
         if self.ground_enabled {

@@ -60,13 +60,20 @@ pub struct MassProperties {
     pub mass_kg: f64,
     /// diag(J), kg·m² (principal axes = body axes, as in (26a)).
     pub inertia_kgm2: Vec3,
+    /// 1/m and diag(J)⁻¹, kept so the derivative multiplies instead of divides
+    /// (it runs four times per physics step).
+    inv_mass_per_kg: f64,
+    inv_inertia: Vec3,
 }
 
 impl MassProperties {
     pub fn new(mass_kg: f64, inertia_kgm2: [f64; 3]) -> Self {
+        let j = Vec3::from(inertia_kgm2);
         Self {
             mass_kg,
-            inertia_kgm2: Vec3::from(inertia_kgm2),
+            inertia_kgm2: j,
+            inv_mass_per_kg: 1.0 / mass_kg,
+            inv_inertia: Vec3::new(1.0 / j.x, 1.0 / j.y, 1.0 / j.z),
         }
     }
 }
@@ -84,8 +91,8 @@ pub fn derivative(
     let w = &s.rate_radps;
     let jw = j.component_mul(w);
     // (5d): J ω̇ = Jω × ω + τ  (= -ω × Jω + τ).
-    let drate = (jw.cross(w) + torque_body_nm).component_div(j);
-    let mut dvel = force_world_n / mp.mass_kg;
+    let drate = (jw.cross(w) + torque_body_nm).component_mul(&mp.inv_inertia);
+    let mut dvel = force_world_n * mp.inv_mass_per_kg;
     dvel.z -= GRAVITY_MPS2;
     RigidBodyDerivative {
         dpos_mps: s.vel_mps,

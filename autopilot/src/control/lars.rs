@@ -233,7 +233,7 @@ impl Controller for Lars {
         let ux = self.loops[LoopId::X as usize].output(e_p.x, e_v.x) + a_ff.x;
         let uy = self.loops[LoopId::Y as usize].output(e_p.y, e_v.y) + a_ff.y;
         let mut xi_d = [ux / h, uy / h];
-        let tilt = xi_d[0].hypot(xi_d[1]);
+        let tilt = (xi_d[0] * xi_d[0] + xi_d[1] * xi_d[1]).sqrt();
         let tilt_max = self.cfg.tilt_max_deg.to_radians().tan();
         let tilt_limited = tilt > tilt_max;
         if tilt_limited {
