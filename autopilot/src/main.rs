@@ -80,6 +80,11 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// RGTC's set-point offset (task S, no noise) against its uncertainty bounds δ_x, δ_R.
+    RgtcSweep {
+        #[arg(long)]
+        json: bool,
+    },
     /// Show the effective configuration.
     Config {
         /// Print it as TOML (with every default filled in).
@@ -232,6 +237,40 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     );
                 }
                 println!("(loop model: compensator (25) + ZOH + 37.5 rad/s actuator + double integrator; outer loops assume an ideal inner loop)");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::RgtcSweep { json } => {
+            let mut rows = Vec::new();
+            for dx in [0.0, 0.1, 0.3, 1.0, 3.0] {
+                for dr in [0.0, 0.05, 0.2] {
+                    let mut c = cfg.clone();
+                    c.autopilot.rgtc.delta_x_n = dx;
+                    c.autopilot.rgtc.delta_r_nm = dr;
+                    let sc = repro::Scenario {
+                        task: repro::Task::S,
+                        noise: false,
+                        controller: ControllerKind::Rgtc,
+                        reference: ReferenceMode::Position,
+                    };
+                    let row = repro::run(&c, &sc).map_err(|e| e.to_string())?;
+                    rows.push(serde_json::json!({"delta_x_n": dx, "delta_r_nm": dr, "mean_m": row.mean_m, "diverged": row.diverged}));
+                    if !json {
+                        println!(
+                            "delta_x = {dx:>4} N  delta_R = {dr:>4} N·m  mean e = ({:+.4}, {:+.4}, {:+.4}) m{}",
+                            row.mean_m[0],
+                            row.mean_m[1],
+                            row.mean_m[2],
+                            if row.diverged { "  DIVERGED" } else { "" }
+                        );
+                    }
+                }
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -248,6 +248,13 @@ mod tests {
         assert!(m500.phase_margin_deg > m100.phase_margin_deg);
         assert!(m100.phase_margin_deg > m100d.phase_margin_deg);
         assert!(m500.spectral_radius < 1.0);
+        // The documented choice: 500 Hz tolerates one sample of latency, 100 Hz does not.
+        assert!(margins(g, 500.0, 1).spectral_radius < 1.0);
+        assert!(m100d.spectral_radius > 1.0, "{m100d:?}");
+        assert!(
+            m100.phase_margin_deg > 0.0 && m100.phase_margin_deg < 6.0,
+            "{m100:?}"
+        );
     }
 
     #[test]
