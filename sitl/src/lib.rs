@@ -12,7 +12,9 @@
 //! * [`ground`]: the floor at z = 0;
 //! * [`disturbance`]: constant wind and Gauss-Markov gusts;
 //! * [`sensors`]: motion capture (Table 3, section V) and IMU;
-//! * [`plant`]: the [`Plant`] facade the closed-loop runner uses.
+//! * [`plant`]: the [`Plant`] facade the closed-loop runner uses;
+//! * [`stepper`]: plant + sensors in IMU-period lockstep steps (the HIL link's unit);
+//! * [`link_config`]: the `[link]` table (where the simulator listens).
 //!
 //! Rotor layout and spin signs come from `qball::mixer` (never redefined here).
 
@@ -21,15 +23,19 @@ pub mod actuator;
 pub mod config;
 pub mod disturbance;
 pub mod ground;
+pub mod link_config;
 pub mod plant;
 pub mod rigid_body;
 pub mod sensors;
+pub mod stepper;
 
 pub use actual_model::{ActualModel, BodyWrench, RotorGeometry};
 pub use actuator::{ActuatorConfig, ActuatorState, Actuators};
 pub use config::{ConfigError, PlantConfig, SimConfig};
 pub use disturbance::{Disturbance, DisturbanceConfig};
 pub use ground::{GroundConfig, GroundContact};
+pub use link_config::LinkConfig;
 pub use plant::Plant;
 pub use rigid_body::{MassProperties, RigidBodyState};
 pub use sensors::{ImuSample, MocapAttitude, MocapSample, SensorConfig, SensorFrame, Sensors};
+pub use stepper::{StepOutput, Stepper};
