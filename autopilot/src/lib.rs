@@ -6,4 +6,6 @@ pub mod analysis;
 pub mod config;
 pub mod control;
 pub mod estimator;
+pub mod flight;
+pub mod pilot;
 pub mod sim;

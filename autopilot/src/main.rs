@@ -178,7 +178,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             let started = Instant::now();
             let report = fly::fly(&cfg, &file, seed, |_| {}).map_err(|e| e.to_string())?;
             let wall = started.elapsed().as_secs_f64();
-            let out = fly::FlyOutput::new(report, wall);
+            let out = autopilot::flight::FlyOutput::new(report, wall);
             if json {
                 println!(
                     "{}",

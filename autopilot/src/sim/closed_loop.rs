@@ -4,13 +4,15 @@
 //! to the estimator as they fall due.
 
 use crate::config::Config;
-use crate::control::{
-    recovery, ControlOutput, Controller, ControllerKind, Lars, Rgtc, VehicleState,
-};
-use crate::estimator::Estimator;
+use crate::control::{ControlOutput, Controller, VehicleState};
+use crate::pilot::Pilot;
 use mission::FlatOutput;
-use qball::{Airframe, Mixer};
 use sitl::{Plant, RigidBodyState, Sensors};
+
+/// Seed of the sensor streams derived from a run's seed (the plant gets the seed
+/// itself); the same derivation as `sitl::Stepper`, so a two-process flight sees
+/// the same noise as the in-process one.
+pub const SENSOR_SEED_XOR: u64 = 0x5eed_5e45_0000_0001;
 
 /// Why a closed loop could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -38,26 +40,13 @@ pub struct Tick {
     pub recovery: bool,
 }
 
-/// Plant, sensors, estimator, controller and mixer in lockstep.
+/// Plant, sensors and the pilot in lockstep.
 pub struct ClosedLoop {
     plant: Plant,
     sensors: Sensors,
-    estimator: Estimator,
-    controller: Box<dyn Controller>,
-    mixer: Mixer,
-    airframe: Airframe,
+    pilot: Pilot,
     steps_per_tick: u32,
     control_dt_s: f64,
-    recovery_ticks: u64,
-}
-
-/// Builds the controller the configuration selects.
-pub fn make_controller(cfg: &Config, kind: ControllerKind) -> Box<dyn Controller> {
-    let a = &cfg.autopilot;
-    match kind {
-        ControllerKind::Lars => Box::new(Lars::new(a.lars, a.airframe)),
-        ControllerKind::Rgtc => Box::new(Rgtc::new(a.rgtc, a.airframe)),
-    }
 }
 
 impl ClosedLoop {
@@ -68,8 +57,7 @@ impl ClosedLoop {
         let plant =
             Plant::new(&cfg.sim, seed).map_err(|e| SetupError::Config(format!("sim.{e}")))?;
         let dt_us = plant.physics_dt_us();
-        // Independent streams for the plant (gusts) and the sensors, from one seed.
-        let sensors = Sensors::new(&cfg.sim.sensors, dt_us, seed ^ 0x5eed_5e45_0000_0001)
+        let sensors = Sensors::new(&cfg.sim.sensors, dt_us, seed ^ SENSOR_SEED_XOR)
             .map_err(|e| SetupError::Config(format!("sim.sensors.{e}")))?;
         let period_us = 1e6 / cfg.autopilot.control_rate_hz;
         let steps = period_us / dt_us as f64;
@@ -78,17 +66,12 @@ impl ClosedLoop {
                 "autopilot.control_rate_hz: period {period_us} µs is not a whole number of physics steps of {dt_us} µs"
             )));
         }
-        let a = &cfg.autopilot;
         Ok(Self {
             plant,
             sensors,
-            estimator: Estimator::new(a.estimator),
-            controller: make_controller(cfg, a.controller),
-            mixer: Mixer::new(a.airframe.arm_m, a.airframe.yaw_coeff_m),
-            airframe: a.airframe,
+            pilot: Pilot::new(&cfg.autopilot),
             steps_per_tick: steps.round() as u32,
             control_dt_s: steps.round() * dt_us as f64 * 1e-6,
-            recovery_ticks: 0,
         })
     }
 
@@ -97,21 +80,18 @@ impl ClosedLoop {
     pub fn start_at(&mut self, state: RigidBodyState, rotor_force_n: f64) {
         self.plant.set_state(state);
         self.plant.settle_actuators(&[rotor_force_n; 4]);
-        self.estimator.reset();
-        self.controller.reset();
-        // Prime the estimator with a sample at the start time.
+        self.pilot.reset();
         let frame = self.sensors.sample(&self.plant);
         self.feed(frame);
     }
 
     fn feed(&mut self, frame: sitl::SensorFrame) {
         if let Some(imu) = frame.imu {
-            self.estimator
+            self.pilot
                 .on_imu(imu.time_us, imu.gyro_radps, imu.accel_mps2);
         }
         if let Some(m) = frame.mocap {
-            self.estimator
-                .on_mocap(m.time_us, m.pos_m, Some(m.vel_mps), m.rot);
+            self.pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot);
         }
     }
 
@@ -124,7 +104,7 @@ impl ClosedLoop {
     }
 
     pub fn controller(&self) -> &dyn Controller {
-        self.controller.as_ref()
+        self.pilot.controller()
     }
 
     pub fn control_dt_s(&self) -> f64 {
@@ -133,60 +113,39 @@ impl ClosedLoop {
 
     /// Ticks where the controller failed and the recovery law flew.
     pub fn recovery_ticks(&self) -> u64 {
-        self.recovery_ticks
+        self.pilot.recovery_ticks()
     }
 
     /// Clears the controller's integrators: the shell calls this while the
     /// vehicle sits on the floor, where no loop can act and any integrator would
     /// only wind up (PX4 does the same while its land detector says landed).
     pub fn reset_controller(&mut self) {
-        self.controller.reset();
+        self.pilot.reset_controller();
     }
 
     /// The current estimate.
     pub fn estimate(&self) -> Option<VehicleState> {
-        self.estimator.state(self.plant.time_us())
+        self.pilot.estimate(self.plant.time_us())
     }
 
     /// One control period with set-point `sp`; motors off when `armed` is false.
     pub fn tick(&mut self, sp: &FlatOutput, armed: bool) -> Tick {
         let time_us = self.plant.time_us();
         let truth = *self.plant.state();
-        let estimate = self.estimator.state(time_us);
-        let mut output = None;
-        let mut recovery = false;
-        let rotor_cmd_n = match (armed, estimate) {
-            (true, Some(state)) => {
-                let wrench = match self.controller.update(&state, sp, self.control_dt_s) {
-                    Ok(out) => {
-                        output = Some(out);
-                        out.wrench
-                    }
-                    Err(_) => {
-                        recovery = true;
-                        self.recovery_ticks += 1;
-                        recovery::level_wrench(&state, &self.airframe)
-                    }
-                };
-                let alloc = self.mixer.allocate(&wrench, self.airframe.rotor_max_n);
-                self.controller.on_allocation(&alloc);
-                alloc.forces_n
-            }
-            _ => [0.0; 4],
-        };
+        let out = self.pilot.control(time_us, sp, armed, self.control_dt_s);
         for _ in 0..self.steps_per_tick {
-            self.plant.step(&rotor_cmd_n);
+            self.plant.step(&out.rotor_cmd_n);
             let frame = self.sensors.sample(&self.plant);
             self.feed(frame);
         }
         Tick {
             time_us,
             truth,
-            estimate,
+            estimate: out.estimate,
             setpoint: *sp,
-            output,
-            rotor_cmd_n,
-            recovery,
+            output: out.output,
+            rotor_cmd_n: out.rotor_cmd_n,
+            recovery: out.recovery,
         }
     }
 }

@@ -1,0 +1,310 @@
+//! Flying a mission file: the Appendix B commander and the flight report,
+//! shared by the in-process runner and the two-process MAVLink flight.
+//!
+//! [`Flight`] turns the estimate into set-points (through `mission::MissionRunner`),
+//! detects the floor, and says when the integrators must be held. [`Recorder`]
+//! turns (time, phase, set-point, ground truth) rows into per-phase errors and the
+//! touchdown distance from the predicted landing point.
+
+use crate::control::VehicleState;
+use crate::sim::stats::{ErrorStats, ErrorSummary};
+use mission::{FlatOutput, MissionFile, MissionRunner, Phase, VehicleObs};
+use qball::{Mat3, Vec3};
+use serde::Serialize;
+
+/// Why a flight could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    #[error("mission plan: {0}")]
+    Plan(String),
+}
+
+/// Land detector: near the floor, slow vertically, for a dwell time.
+#[derive(Debug, Clone, Copy)]
+struct LandDetector {
+    ground_z_m: f64,
+    since_us: Option<u64>,
+}
+
+impl LandDetector {
+    /// Within 3 cm of the floor and slower than 0.25 m/s vertically for 0.3 s.
+    /// Choices: far outside the motion capture's 1 mm noise and the fused velocity's
+    /// ~1 cm/s, far inside a hover 10 cm up.
+    const HEIGHT_M: f64 = 0.03;
+    const SPEED_MPS: f64 = 0.25;
+    const DWELL_US: u64 = 300_000;
+    /// Height above the floor that counts as airborne (integrators enabled), m.
+    const AIRBORNE_M: f64 = 0.05;
+
+    fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
+        if pos.z - self.ground_z_m < Self::HEIGHT_M && vel.z.abs() < Self::SPEED_MPS {
+            let since = *self.since_us.get_or_insert(t_us);
+            t_us - since >= Self::DWELL_US
+        } else {
+            self.since_us = None;
+            false
+        }
+    }
+}
+
+/// What the commander asks for at one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct FlightCommand {
+    pub setpoint: FlatOutput,
+    pub phase: Phase,
+    pub motors_on: bool,
+    /// The vehicle is on the floor: hold the controller's integrators at zero.
+    pub hold_integrators: bool,
+    /// The mission is over (landed, motors off): stop.
+    pub done: bool,
+}
+
+/// The mission commander of one flight.
+pub struct Flight {
+    runner: MissionRunner,
+    detector: LandDetector,
+    airborne: bool,
+    last_obs: VehicleObs,
+    start_pos_m: Vec3,
+    start_yaw_rad: f64,
+    /// Generous time limit, s: climb, transfer and tracking plus two minutes.
+    pub time_limit_s: f64,
+}
+
+impl Flight {
+    pub fn new(file: &MissionFile) -> Result<Self, FlightError> {
+        let start = Vec3::from(file.start_m);
+        let rest = Vec3::new(start.x, start.y, 0.0);
+        let runner = MissionRunner::new(file.plan, rest, file.start_yaw_rad)
+            .map_err(|e| FlightError::Plan(e.to_string()))?;
+        let time_limit_s = runner.climb_duration_s()
+            + runner.transfer_duration_s()
+            + file.plan.track.duration_s
+            + 120.0;
+        Ok(Self {
+            runner,
+            detector: LandDetector {
+                ground_z_m: 0.0,
+                since_us: None,
+            },
+            airborne: false,
+            last_obs: VehicleObs {
+                pos_m: rest,
+                vel_mps: Vec3::zeros(),
+                landed: true,
+            },
+            start_pos_m: rest,
+            start_yaw_rad: file.start_yaw_rad,
+            time_limit_s,
+        })
+    }
+
+    /// Where the vehicle starts: at rest on the floor.
+    pub fn start_pose(&self) -> (Vec3, Mat3) {
+        (
+            self.start_pos_m,
+            qball::so3::exp(&Vec3::new(0.0, 0.0, self.start_yaw_rad)),
+        )
+    }
+
+    pub fn start_yaw_rad(&self) -> f64 {
+        self.start_yaw_rad
+    }
+
+    /// The set-point for time `t_us` given the current estimate.
+    pub fn command(&mut self, t_us: u64, estimate: Option<&VehicleState>) -> FlightCommand {
+        if let Some(est) = estimate {
+            let landed = self.detector.update(t_us, &est.pos_m, &est.vel_mps);
+            if est.pos_m.z - self.detector.ground_z_m > LandDetector::AIRBORNE_M {
+                self.airborne = true;
+            } else if landed {
+                self.airborne = false;
+            }
+            self.last_obs = VehicleObs {
+                pos_m: est.pos_m,
+                vel_mps: est.vel_mps,
+                landed,
+            };
+        }
+        let t = t_us as f64 * 1e-6;
+        let cmd = self.runner.update(t, &self.last_obs);
+        FlightCommand {
+            setpoint: cmd.setpoint,
+            phase: cmd.phase,
+            motors_on: cmd.motors_on,
+            hold_integrators: !self.airborne,
+            done: cmd.phase == Phase::Done && !cmd.motors_on,
+        }
+    }
+
+    /// The predicted landing point, once tracking has ended.
+    pub fn landing_point_m(&self) -> Option<Vec3> {
+        self.runner.landing_point_m()
+    }
+}
+
+/// Errors of one phase.
+#[derive(Debug, Clone, Serialize)]
+pub struct PhaseReport {
+    pub name: String,
+    /// Appendix B phase number (1 take-off and transfer, 2 tracking, 3 landing).
+    pub appendix_b_phase: u8,
+    pub duration_s: f64,
+    pub rms_error_m: f64,
+    pub max_error_m: f64,
+    pub mean_error_m: [f64; 3],
+    pub std_error_m: [f64; 3],
+}
+
+/// A whole flight.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightReport {
+    pub mission: String,
+    pub controller: String,
+    pub seed: u64,
+    pub sim_time_s: f64,
+    /// The vehicle reached Done with its motors off.
+    pub completed: bool,
+    /// Horizontal distance of touchdown from the predicted landing point, m.
+    pub landing_error_m: f64,
+    pub landing_point_m: Option<[f64; 3]>,
+    pub touchdown_m: Option<[f64; 3]>,
+    /// Speed at the last floor contact, m/s (None if it never touched down).
+    pub touchdown_speed_mps: Option<f64>,
+    pub recovery_ticks: u64,
+    pub phases: Vec<PhaseReport>,
+}
+
+/// Accumulates per-phase errors e = set-point − truth.
+#[derive(Debug, Default)]
+pub struct Recorder {
+    phases: Vec<(Phase, u64, ErrorStats)>,
+    last_us: u64,
+    touchdown_m: Option<Vec3>,
+}
+
+impl Recorder {
+    /// One tick: the phase and set-point flown from `t_us`, and the true position then.
+    pub fn push(&mut self, t_us: u64, phase: Phase, setpoint_m: &Vec3, truth_m: &Vec3) {
+        if self.phases.last().is_none_or(|(p, _, _)| *p != phase) {
+            self.phases.push((phase, t_us, ErrorStats::default()));
+        }
+        if let Some((_, _, s)) = self.phases.last_mut() {
+            s.push(&(setpoint_m - truth_m));
+        }
+        self.last_us = t_us;
+    }
+
+    /// Where the vehicle was when its motors went off.
+    pub fn touchdown(&mut self, truth_m: Vec3) {
+        self.touchdown_m.get_or_insert(truth_m);
+    }
+
+    /// The report; `end_us` is the flight's end time.
+    #[allow(clippy::too_many_arguments)]
+    pub fn report(
+        &self,
+        mission: &str,
+        controller: &str,
+        seed: u64,
+        end_us: u64,
+        completed: bool,
+        landing_point_m: Option<Vec3>,
+        touchdown_speed_mps: Option<f64>,
+        recovery_ticks: u64,
+    ) -> FlightReport {
+        let landing_error_m = match (landing_point_m, self.touchdown_m) {
+            (Some(lp), Some(td)) => (lp.xy() - td.xy()).norm(),
+            _ => f64::NAN,
+        };
+        let phases = self
+            .phases
+            .iter()
+            .enumerate()
+            .map(|(i, (phase, t0, stats))| {
+                let t1 = self.phases.get(i + 1).map_or(end_us, |p| p.1);
+                let s: ErrorSummary = stats.summary();
+                PhaseReport {
+                    name: phase.name().to_string(),
+                    appendix_b_phase: phase.appendix_b_phase(),
+                    duration_s: (t1.saturating_sub(*t0)) as f64 * 1e-6,
+                    rms_error_m: s.rms_m,
+                    max_error_m: s.max_m,
+                    mean_error_m: s.mean_m,
+                    std_error_m: s.std_m,
+                }
+            })
+            .collect();
+        FlightReport {
+            mission: mission.to_string(),
+            controller: controller.to_string(),
+            seed,
+            sim_time_s: end_us as f64 * 1e-6,
+            completed,
+            landing_error_m,
+            landing_point_m: landing_point_m.map(|p| p.into()),
+            touchdown_m: self.touchdown_m.map(|p| p.into()),
+            touchdown_speed_mps,
+            recovery_ticks,
+            phases,
+        }
+    }
+}
+
+/// The report with the shell's wall-clock figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlyOutput {
+    #[serde(flatten)]
+    pub report: FlightReport,
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+}
+
+impl FlyOutput {
+    pub fn new(report: FlightReport, wall_time_s: f64) -> Self {
+        let real_time_factor = report.sim_time_s / wall_time_s.max(1e-9);
+        Self {
+            report,
+            wall_time_s,
+            real_time_factor,
+        }
+    }
+
+    pub fn to_text(&self) -> String {
+        let r = &self.report;
+        let mut s = format!(
+            "mission {} ({}, seed {}): {}\n",
+            r.mission,
+            r.controller,
+            r.seed,
+            if r.completed {
+                "landed, motors off"
+            } else {
+                "DID NOT COMPLETE"
+            }
+        );
+        s.push_str("phase     app.B  duration_s  rms_m     max_m     mean_m (x, y, z)\n");
+        for p in &r.phases {
+            s.push_str(&format!(
+                "{:<9} {:>5} {:>11.2} {:>8.4} {:>9.4}   ({:+.4}, {:+.4}, {:+.4})\n",
+                p.name,
+                p.appendix_b_phase,
+                p.duration_s,
+                p.rms_error_m,
+                p.max_error_m,
+                p.mean_error_m[0],
+                p.mean_error_m[1],
+                p.mean_error_m[2]
+            ));
+        }
+        s.push_str(&format!(
+            "landing error {:.4} m (touchdown {:.3} m/s), flight {:.1} s simulated in {:.3} s wall: {:.0}x real time\n",
+            r.landing_error_m,
+            r.touchdown_speed_mps.unwrap_or(f64::NAN),
+            r.sim_time_s,
+            self.wall_time_s,
+            self.real_time_factor
+        ));
+        s
+    }
+}

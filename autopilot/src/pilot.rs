@@ -1,0 +1,136 @@
+//! The autopilot's per-tick pipeline, independent of where samples come from
+//! (the in-process plant or the MAVLink simulator link):
+//! estimate → control (or level recovery) → mix, with the allocation fed back
+//! to the controller for anti-windup.
+
+use crate::config::AutopilotConfig;
+use crate::control::{
+    recovery, ControlOutput, Controller, ControllerKind, Lars, Rgtc, VehicleState,
+};
+use crate::estimator::Estimator;
+use mission::FlatOutput;
+use qball::{Airframe, Mat3, Mixer, Vec3};
+
+/// What one control tick produced.
+#[derive(Debug, Clone, Copy)]
+pub struct PilotOutput {
+    /// The estimate the controller used (None before the first samples).
+    pub estimate: Option<VehicleState>,
+    /// The controller's output (None when disarmed or when it failed).
+    pub output: Option<ControlOutput>,
+    /// Rotor force commands, N, each in [0, f_max].
+    pub rotor_cmd_n: [f64; 4],
+    /// The controller failed and the level-recovery law flew this tick.
+    pub recovery: bool,
+}
+
+/// Builds the controller `kind` from the configuration.
+pub fn make_controller(cfg: &AutopilotConfig, kind: ControllerKind) -> Box<dyn Controller> {
+    match kind {
+        ControllerKind::Lars => Box::new(Lars::new(cfg.lars, cfg.airframe)),
+        ControllerKind::Rgtc => Box::new(Rgtc::new(cfg.rgtc, cfg.airframe)),
+    }
+}
+
+/// Estimator, controller and mixer of one vehicle.
+pub struct Pilot {
+    estimator: Estimator,
+    controller: Box<dyn Controller>,
+    mixer: Mixer,
+    airframe: Airframe,
+    recovery_ticks: u64,
+}
+
+impl Pilot {
+    pub fn new(cfg: &AutopilotConfig) -> Self {
+        Self {
+            estimator: Estimator::new(cfg.estimator),
+            controller: make_controller(cfg, cfg.controller),
+            mixer: Mixer::new(cfg.airframe.arm_m, cfg.airframe.yaw_coeff_m),
+            airframe: cfg.airframe,
+            recovery_ticks: 0,
+        }
+    }
+
+    /// An IMU sample (paper body frame).
+    pub fn on_imu(&mut self, time_us: u64, gyro_radps: Vec3, accel_mps2: Vec3) {
+        self.estimator.on_imu(time_us, gyro_radps, accel_mps2);
+    }
+
+    /// A motion-capture sample (paper world frame).
+    pub fn on_mocap(&mut self, time_us: u64, pos_m: Vec3, vel_mps: Vec3, rot: Mat3) {
+        self.estimator.on_mocap(time_us, pos_m, Some(vel_mps), rot);
+    }
+
+    /// The estimate at `time_us`.
+    pub fn estimate(&self, time_us: u64) -> Option<VehicleState> {
+        self.estimator.state(time_us)
+    }
+
+    /// Motion capture arrived within the estimator's timeout.
+    pub fn healthy(&self, time_us: u64) -> bool {
+        self.estimator.healthy(time_us)
+    }
+
+    /// Clears the controller's integrators (while on the floor, where no loop can act).
+    pub fn reset_controller(&mut self) {
+        self.controller.reset();
+    }
+
+    /// Forgets the estimate and the controller state.
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+        self.controller.reset();
+    }
+
+    pub fn controller(&self) -> &dyn Controller {
+        self.controller.as_ref()
+    }
+
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// Ticks flown by the recovery law so far.
+    pub fn recovery_ticks(&self) -> u64 {
+        self.recovery_ticks
+    }
+
+    /// One control tick at `time_us` over the period `dt_s`; motors off when not armed.
+    pub fn control(
+        &mut self,
+        time_us: u64,
+        sp: &FlatOutput,
+        armed: bool,
+        dt_s: f64,
+    ) -> PilotOutput {
+        let estimate = self.estimator.state(time_us);
+        let mut output = None;
+        let mut recovery = false;
+        let rotor_cmd_n = match (armed, estimate) {
+            (true, Some(state)) => {
+                let wrench = match self.controller.update(&state, sp, dt_s) {
+                    Ok(out) => {
+                        output = Some(out);
+                        out.wrench
+                    }
+                    Err(_) => {
+                        recovery = true;
+                        self.recovery_ticks += 1;
+                        recovery::level_wrench(&state, &self.airframe)
+                    }
+                };
+                let alloc = self.mixer.allocate(&wrench, self.airframe.rotor_max_n);
+                self.controller.on_allocation(&alloc);
+                alloc.forces_n
+            }
+            _ => [0.0; 4],
+        };
+        PilotOutput {
+            estimate,
+            output,
+            rotor_cmd_n,
+            recovery,
+        }
+    }
+}
