@@ -1,0 +1,336 @@
+//! The one place where the paper's frames meet MAVLink's.
+//!
+//! Paper world frame: x = North, y = West, z = Up (z-up as in the paper, with the
+//! horizontal axes pinned to compass directions so geodetic output means something).
+//! Paper body frame: x forward, y left, z up along the thrust.
+//! MAVLink uses NED for the world and FRD for the body, so with
+//! `T = diag(1, −1, −1)`:
+//!
+//! * `v_ned = T v_world`, `v_frd = T v_body` (T is its own inverse),
+//! * `R_ned_frd = T R_world_body T`.
+//!
+//! Every conversion between the two conventions in the workspace goes through
+//! this module, so a sign error can only live here (and the tests pin the signs).
+
+use crate::{Mat3, Vec3};
+use nalgebra::{Quaternion, Rotation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// `T = diag(1, −1, −1)` applied to a vector: flips y and z.
+#[inline]
+fn flip(v: &Vec3) -> Vec3 {
+    Vec3::new(v.x, -v.y, -v.z)
+}
+
+/// World (x N, y W, z Up) → NED.
+#[inline]
+pub fn ned_from_world(v: &Vec3) -> Vec3 {
+    flip(v)
+}
+
+/// NED → world (x N, y W, z Up).
+#[inline]
+pub fn world_from_ned(v: &Vec3) -> Vec3 {
+    flip(v)
+}
+
+/// Paper body (x fwd, y left, z up) → FRD.
+#[inline]
+pub fn frd_from_body(v: &Vec3) -> Vec3 {
+    flip(v)
+}
+
+/// FRD → paper body (x fwd, y left, z up).
+#[inline]
+pub fn body_from_frd(v: &Vec3) -> Vec3 {
+    flip(v)
+}
+
+/// `T R T` with `T = diag(1, −1, −1)`: negates the entries whose row and column
+/// parities differ (rows/cols 1, 2 are flipped, row/col 0 is not).
+#[inline]
+fn conj_t(r: &Mat3) -> Mat3 {
+    let mut m = *r;
+    for i in 0..3 {
+        for j in 0..3 {
+            if (i == 0) != (j == 0) {
+                m[(i, j)] = -m[(i, j)];
+            }
+        }
+    }
+    m
+}
+
+/// Body→world rotation (paper frames) → FRD→NED rotation (MAVLink frames).
+#[inline]
+pub fn rot_ned_frd(r_world_body: &Mat3) -> Mat3 {
+    conj_t(r_world_body)
+}
+
+/// FRD→NED rotation (MAVLink frames) → body→world rotation (paper frames).
+#[inline]
+pub fn rot_world_body(r_ned_frd: &Mat3) -> Mat3 {
+    conj_t(r_ned_frd)
+}
+
+/// Unit quaternion `[w, x, y, z]` (Hamilton, as MAVLink's `q` fields) of a rotation
+/// matrix, with `w ≥ 0` so that the representation is unique (q and −q are the
+/// same rotation; picking one makes logs and tests comparable).
+///
+/// Uses nalgebra's Shepperd-style conversion, accurate for any angle incl. π.
+pub fn quat_wxyz(r: &Mat3) -> [f32; 4] {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let q = q.quaternion();
+    let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+    [
+        (s * q.w) as f32,
+        (s * q.i) as f32,
+        (s * q.j) as f32,
+        (s * q.k) as f32,
+    ]
+}
+
+/// Rotation matrix of a quaternion `[w, x, y, z]` as it arrives off the wire.
+///
+/// Returns None when a component is non-finite or the norm is outside
+/// [0.5, 1.5] (a zeroed or garbage field, not f32 rounding); otherwise the
+/// quaternion is normalised first, so f32 rounding never leaks non-orthogonality
+/// into the controller.
+pub fn rot_from_quat_wxyz(q: &[f32; 4]) -> Option<Mat3> {
+    if q.iter().any(|c| !c.is_finite()) {
+        return None;
+    }
+    let q = Quaternion::new(
+        f64::from(q[0]),
+        f64::from(q[1]),
+        f64::from(q[2]),
+        f64::from(q[3]),
+    );
+    let n = q.norm();
+    if !(0.5..=1.5).contains(&n) {
+        return None;
+    }
+    Some(
+        UnitQuaternion::from_quaternion(q)
+            .to_rotation_matrix()
+            .into_inner(),
+    )
+}
+
+/// Wraps an angle to (−π, π].
+#[inline]
+pub fn wrap_pi(a: f64) -> f64 {
+    let w = a.rem_euclid(2.0 * PI);
+    if w > PI {
+        w - 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// NED yaw of a vehicle whose paper heading is ψ (ξ3 = atan2(−r12, r22), the
+/// counter-clockwise yaw about z-up): yaw about z-down is −ψ, wrapped to (−π, π].
+#[inline]
+pub fn yaw_ned_from_heading(psi: f64) -> f64 {
+    wrap_pi(-psi)
+}
+
+/// The inverse of [`yaw_ned_from_heading`]: paper heading ψ from NED yaw, wrapped
+/// to (−π, π].
+#[inline]
+pub fn heading_from_yaw_ned(yaw_ned: f64) -> f64 {
+    wrap_pi(-yaw_ned)
+}
+
+/// WGS-84 semi-major axis, m.
+const WGS84_A_M: f64 = 6_378_137.0;
+/// WGS-84 first eccentricity squared.
+const WGS84_E2: f64 = 6.694_379_990_14e-3;
+
+/// Geodetic anchor of the world frame's origin, for messages that carry lat/lon
+/// (HIL_STATE_QUATERNION). Only the ground-truth message needs it; the
+/// controllers never see geodetic coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeoOrigin {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, m.
+    pub alt_m: f64,
+}
+
+impl Default for GeoOrigin {
+    /// The paper's lab at UT Dallas, Richardson, TX. APPROXIMATE: the campus
+    /// coordinates and typical ground elevation, not a surveyed point; nothing
+    /// depends on it beyond giving the geodetic fields plausible values.
+    fn default() -> Self {
+        GeoOrigin {
+            lat_deg: 32.9858,
+            lon_deg: -96.7500,
+            alt_m: 200.0,
+        }
+    }
+}
+
+impl GeoOrigin {
+    /// Meridian and prime-vertical radii of curvature at the origin latitude,
+    /// each raised by the origin altitude (the tangent plane sits at h0), m.
+    fn radii_m(&self) -> (f64, f64) {
+        let (s, _) = self.lat_deg.to_radians().sin_cos();
+        let d = 1.0 - WGS84_E2 * s * s;
+        let r_n = WGS84_A_M * (1.0 - WGS84_E2) / (d * d.sqrt());
+        let r_e = WGS84_A_M / d.sqrt();
+        (r_n + self.alt_m, r_e + self.alt_m)
+    }
+
+    /// World position (x N, y W, z Up; m) → (latitude deg, longitude deg,
+    /// altitude m MSL), on the local tangent plane at the origin (flat earth,
+    /// WGS-84 radii of curvature). Error vs. a full ellipsoid < 1 cm within
+    /// 1 km, far below anything the lab-scale flights need.
+    pub fn to_geodetic(&self, pos_world_m: &Vec3) -> (f64, f64, f64) {
+        let (rm, rp) = self.radii_m();
+        let north = pos_world_m.x;
+        let east = -pos_world_m.y;
+        let lat = self.lat_deg + (north / rm).to_degrees();
+        let lon = self.lon_deg + (east / (rp * self.lat_deg.to_radians().cos())).to_degrees();
+        (lat, lon, self.alt_m + pos_world_m.z)
+    }
+
+    /// The exact inverse of [`GeoOrigin::to_geodetic`].
+    pub fn from_geodetic(&self, lat_deg: f64, lon_deg: f64, alt_m: f64) -> Vec3 {
+        let (rm, rp) = self.radii_m();
+        let north = (lat_deg - self.lat_deg).to_radians() * rm;
+        let east = (lon_deg - self.lon_deg).to_radians() * rp * self.lat_deg.to_radians().cos();
+        Vec3::new(north, -east, alt_m - self.alt_m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+    use qball::so3;
+
+    fn arb_vec(scale: f64) -> impl Strategy<Value = Vec3> {
+        (-scale..scale, -scale..scale, -scale..scale).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+    }
+
+    /// Random rotations: exp of an axis-angle vector with |w| up to ~π√3
+    /// (covers every rotation, incl. near-π ones where naive quaternion
+    /// conversions break).
+    fn arb_rot() -> impl Strategy<Value = Mat3> {
+        arb_vec(PI).prop_map(|w| so3::exp(&w))
+    }
+
+    proptest! {
+        #[test]
+        fn vectors_round_trip_exactly(v in arb_vec(1e3)) {
+            // A sign flip is exact in floating point: bound 0.
+            prop_assert_eq!(world_from_ned(&ned_from_world(&v)), v);
+            prop_assert_eq!(body_from_frd(&frd_from_body(&v)), v);
+        }
+
+        #[test]
+        fn rotations_round_trip_and_stay_rotations(r in arb_rot(), v in arb_vec(10.0)) {
+            prop_assert_eq!(rot_world_body(&rot_ned_frd(&r)), r);
+            let rn = rot_ned_frd(&r);
+            // Still in SO(3): orthogonal and det +1 (to f64 rounding of exp, 1e-12).
+            prop_assert!((rn.transpose() * rn - Mat3::identity()).abs().max() < 1e-12);
+            prop_assert!((rn.determinant() - 1.0).abs() < 1e-12);
+            // The defining property: rotating in NED/FRD equals rotating in world/body.
+            let lhs = rn * frd_from_body(&v);
+            let rhs = ned_from_world(&(r * v));
+            prop_assert!((lhs - rhs).norm() < 1e-12);
+        }
+
+        #[test]
+        fn quaternions_round_trip(r in arb_rot()) {
+            let q = quat_wxyz(&r);
+            prop_assert!(q[0] >= 0.0);
+            let back = rot_from_quat_wxyz(&q).unwrap();
+            // f32 quaternion: relative precision 6e-8 per component, entries of R
+            // are quadratic in q, so a few 1e-7 at most; 1e-6 leaves margin.
+            prop_assert!((back - r).abs().max() < 1e-6);
+            // q and −q are the same rotation.
+            let neg = [-q[0], -q[1], -q[2], -q[3]];
+            let back_neg = rot_from_quat_wxyz(&neg).unwrap();
+            prop_assert!((back_neg - back).abs().max() < 1e-12);
+        }
+
+        #[test]
+        fn geodetic_round_trip_within_1km(p in arb_vec(1000.0)) {
+            let o = GeoOrigin::default();
+            let (lat, lon, alt) = o.to_geodetic(&p);
+            let back = o.from_geodetic(lat, lon, alt);
+            // Requirement < 1 mm; the map is linear so it is ~1e-9 m in f64.
+            prop_assert!((back - p).norm() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn quaternion_rejects_garbage() {
+        assert!(rot_from_quat_wxyz(&[0.0; 4]).is_none());
+        assert!(rot_from_quat_wxyz(&[f32::NAN, 0.0, 0.0, 0.0]).is_none());
+        assert!(rot_from_quat_wxyz(&[2.0, 0.0, 0.0, 0.0]).is_none());
+        // Norm 1.2 is accepted and normalised: result is exactly a rotation.
+        let r = rot_from_quat_wxyz(&[1.2, 0.0, 0.0, 0.0]).unwrap();
+        assert_relative_eq!(r, Mat3::identity(), epsilon = 1e-15);
+    }
+
+    #[test]
+    fn hover_accel_is_minus_g_in_frd() {
+        // At rest the accelerometer reads the specific force +g along paper body z
+        // (up); PX4 expects z ≈ −9.81 in FRD from HIL_SENSOR at rest.
+        let f_body = Vec3::new(0.0, 0.0, qball::GRAVITY_MPS2);
+        let f_frd = frd_from_body(&f_body);
+        assert_eq!(f_frd, Vec3::new(0.0, 0.0, -9.81));
+    }
+
+    #[test]
+    fn positive_paper_yaw_rate_is_negative_frd_z_gyro() {
+        let w_body = Vec3::new(0.0, 0.0, 0.5); // CCW seen from above, rad/s
+        assert_eq!(frd_from_body(&w_body).z, -0.5);
+    }
+
+    #[test]
+    fn up_is_negative_ned_down() {
+        assert_eq!(ned_from_world(&Vec3::new(0.0, 0.0, 1.0)).z, -1.0);
+        // and world y (West) is −East.
+        assert_eq!(ned_from_world(&Vec3::new(0.0, 2.0, 0.0)).y, -2.0);
+    }
+
+    #[test]
+    fn heading_maps_to_ned_yaw() {
+        for psi in [-3.0, -1.0, -0.2, 0.0, 0.3, 1.2, 3.1] {
+            let r = so3::exp(&Vec3::new(0.0, 0.0, psi));
+            // Paper heading ξ3 = atan2(−r12, r22) equals ψ for a pure yaw.
+            let xi3 = (-r[(0, 1)]).atan2(r[(1, 1)]);
+            assert_relative_eq!(xi3, psi, epsilon = 1e-12);
+            // NED yaw (ZYX Euler about z-down) of R_ned_frd: atan2(r10, r00).
+            let rn = rot_ned_frd(&r);
+            let yaw_ned = rn[(1, 0)].atan2(rn[(0, 0)]);
+            assert_relative_eq!(yaw_ned, yaw_ned_from_heading(psi), epsilon = 1e-12);
+            assert_relative_eq!(heading_from_yaw_ned(yaw_ned), psi, epsilon = 1e-12);
+        }
+        // Wrapping: the range is (−π, π].
+        assert_eq!(yaw_ned_from_heading(-PI), PI);
+        assert_eq!(yaw_ned_from_heading(PI), PI);
+        assert_relative_eq!(
+            yaw_ned_from_heading(3.0 * PI / 2.0),
+            PI / 2.0,
+            epsilon = 1e-12
+        );
+    }
+
+    #[test]
+    fn geodetic_directions_and_scale() {
+        let o = GeoOrigin::default();
+        // 1 km North is 1000 / 6.3e6 rad ≈ 0.009 deg of latitude; world +y is West.
+        let (lat, lon, alt) = o.to_geodetic(&Vec3::new(1000.0, 1000.0, 10.0));
+        assert!((lat - o.lat_deg - 0.00902).abs() < 5e-5, "lat {lat}");
+        assert!(lon < o.lon_deg, "West must decrease longitude: {lon}");
+        assert_eq!(alt, 210.0);
+    }
+}
