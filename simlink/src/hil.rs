@@ -560,8 +560,8 @@ mod tests {
             decode(&wired, &origin()).unwrap(),
             HilMsg::Heartbeat { system_status: 4 }
         );
-        let ping = MavMessage::PING(Default::default());
-        assert_eq!(decode(&ping, &origin()).unwrap(), HilMsg::Other(4));
+        let other = MavMessage::SYSTEM_TIME(Default::default());
+        assert_eq!(decode(&other, &origin()).unwrap(), HilMsg::Other(2));
     }
 
     #[test]
