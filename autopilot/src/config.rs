@@ -63,6 +63,23 @@ impl AutopilotConfig {
     }
 }
 
+/// Ground-station links (this stage: where heartbeats go).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcsConfig {
+    /// UDP peers that receive telemetry, "host:port". Default: QGroundControl's
+    /// 127.0.0.1:14550 (PX4 SITL's convention).
+    pub udp_out: Vec<String>,
+}
+
+impl Default for GcsConfig {
+    fn default() -> Self {
+        Self {
+            udp_out: vec!["127.0.0.1:14550".to_string()],
+        }
+    }
+}
+
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -71,6 +88,10 @@ pub struct Config {
     pub sim: sitl::SimConfig,
     /// The autopilot.
     pub autopilot: AutopilotConfig,
+    /// The simulator link (TCP port base; read by both processes).
+    pub link: sitl::LinkConfig,
+    /// Ground-station links.
+    pub gcs: GcsConfig,
 }
 
 /// Why a configuration could not be used.
@@ -112,6 +133,16 @@ impl Config {
             .validate()
             .map_err(|e| ConfigError::Invalid(format!("sim.{e}")))?;
         self.autopilot.validate().map_err(ConfigError::Invalid)?;
+        self.link
+            .validate()
+            .map_err(|e| ConfigError::Invalid(format!("link.{e}")))?;
+        for (i, p) in self.gcs.udp_out.iter().enumerate() {
+            if p.parse::<std::net::SocketAddr>().is_err() {
+                return Err(ConfigError::Invalid(format!(
+                    "gcs.udp_out[{i}]: '{p}' is not host:port"
+                )));
+            }
+        }
         Ok(())
     }
 

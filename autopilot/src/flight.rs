@@ -12,6 +12,17 @@ use mission::{FlatOutput, MissionFile, MissionRunner, Phase, VehicleObs};
 use qball::{Mat3, Vec3};
 use serde::Serialize;
 
+/// The phase as a number for logs: 0 take-off, 1 transfer, 2 track, 3 land, 4 done.
+pub fn phase_code(p: Phase) -> f64 {
+    match p {
+        Phase::Takeoff => 0.0,
+        Phase::Transfer => 1.0,
+        Phase::Track => 2.0,
+        Phase::Land => 3.0,
+        Phase::Done => 4.0,
+    }
+}
+
 /// Why a flight could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum FlightError {

@@ -1,7 +1,11 @@
 //! `autopilot`: the command-line shell around the pure core.
 //!
-//! Subcommands (this build): `repro` (Tables 4 and 5), `fly-inprocess` (a mission
-//! file in one process), `margins` (discrete loop margins), `config --print`.
+//! Subcommands: `sitl` (the vehicle for ground stations: spawns the `sitl`
+//! simulator and flies against it in lockstep), `fly` (a mission file through the
+//! two processes), `repro` (Tables 4 and 5 in one process), `fly-inprocess`,
+//! `margins`, `rgtc-sweep`, `config --print`.
+
+mod shell;
 
 use autopilot::analysis::margins::{margins, Margins};
 use autopilot::config::Config;
@@ -50,6 +54,47 @@ impl From<CtrlArg> for ControllerKind {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run the vehicle: spawn `sitl`, fly against it in lockstep, serve ground stations.
+    Sitl {
+        /// Instance N: ports offset by N, system id 1 + N.
+        #[arg(long, default_value_t = 0)]
+        instance: u16,
+        /// Simulation speed: 1 = real time, N = N times, max = as fast as possible.
+        #[arg(long, default_value = "1")]
+        speed: shell::Speed,
+        #[arg(long, value_enum)]
+        controller: Option<CtrlArg>,
+        /// Seed of the simulator's noise and gusts.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Log folder root (a new folder per run is made inside).
+        #[arg(long, default_value = "logs")]
+        log_root: PathBuf,
+        /// Simulator link endpoint (default: a Unix socket; tcp:127.0.0.1:4560 also works).
+        #[arg(long)]
+        sim: Option<String>,
+    },
+    /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
+    Fly {
+        /// Mission file (TOML), e.g. mission/missions/appendix-b-lissajous.toml.
+        mission: PathBuf,
+        #[arg(long, default_value = "max")]
+        speed: shell::Speed,
+        #[arg(long, value_enum)]
+        controller: Option<CtrlArg>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 0)]
+        instance: u16,
+        #[arg(long, default_value = "logs")]
+        log_root: PathBuf,
+        /// Simulator link endpoint (default: a Unix socket; tcp:127.0.0.1:4560+N also works).
+        #[arg(long)]
+        sim: Option<String>,
+    },
     /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
     Repro {
         /// Print one JSON array, one object per row.
@@ -120,6 +165,53 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<ExitCode, String> {
     let mut cfg = load_config(&cli.config)?;
     match cli.cmd {
+        Cmd::Sitl {
+            instance,
+            speed,
+            controller,
+            seed,
+            log_root,
+            sim,
+        } => {
+            if let Some(c) = controller {
+                cfg.autopilot.controller = c.into();
+            }
+            let run = shell::session::Session {
+                cfg: &cfg,
+                config_path: cli.config.as_deref(),
+                instance,
+                speed,
+                seed,
+                log_root: &log_root,
+                sim,
+            };
+            run.serve().map_err(|e| e.to_string())
+        }
+        Cmd::Fly {
+            mission,
+            speed,
+            controller,
+            seed,
+            json,
+            instance,
+            log_root,
+            sim,
+        } => {
+            if let Some(c) = controller {
+                cfg.autopilot.controller = c.into();
+            }
+            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let run = shell::session::Session {
+                cfg: &cfg,
+                config_path: cli.config.as_deref(),
+                instance,
+                speed,
+                seed,
+                log_root: &log_root,
+                sim,
+            };
+            run.fly(&file, json).map_err(|e| e.to_string())
+        }
         Cmd::Repro {
             json,
             reference,

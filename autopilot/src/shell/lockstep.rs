@@ -1,0 +1,178 @@
+//! The lockstep loop on the simulator link (PX4's HIL convention).
+//!
+//! Per step the simulator sends ground truth, a motion-capture sample when one is
+//! due, and the IMU sample last; the IMU sample's `time_usec` is this process's
+//! clock. The autopilot answers each IMU sample with one HIL_ACTUATOR_CONTROLS
+//! carrying the same time; the simulator advances only when it arrives. Nothing
+//! here reads the wall clock.
+
+use super::gcs::Gcs;
+use super::logs::AutopilotLog;
+use super::signals::Stop;
+use super::ShellError;
+use autopilot::control::VehicleState;
+use autopilot::pilot::{Pilot, PilotOutput};
+use mavlink::dialects::common::{
+    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+};
+use mission::FlatOutput;
+use simlink::frames::GeoOrigin;
+use simlink::hil::{self, ActuatorMsg, HilMsg};
+use simlink::transport::{Link, LinkError};
+use std::time::Duration;
+
+/// What a driver wants at one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct DriverCommand {
+    pub setpoint: FlatOutput,
+    pub armed: bool,
+    pub hold_integrators: bool,
+    /// Phase code for the log (see docs/logs.md).
+    pub phase: f64,
+    pub done: bool,
+}
+
+/// Where set-points come from: a mission, or (serve mode) holding on the floor.
+pub trait Driver {
+    fn command(&mut self, t_us: u64, estimate: Option<&VehicleState>) -> DriverCommand;
+    fn after_tick(&mut self, _t_us: u64, _cmd: &DriverCommand, _out: &PilotOutput) {}
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LoopEnd {
+    /// The driver finished (mission landed).
+    Done { t_us: u64 },
+    /// SIGINT/SIGTERM.
+    Signal { signal: i32, t_us: u64 },
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LoopStats {
+    pub ticks: u64,
+    pub last_t_us: u64,
+    pub bad_messages: u64,
+}
+
+/// The loop's fixed inputs.
+pub struct LoopSetup<'a> {
+    pub rotor_max_n: f64,
+    pub nominal_dt_s: f64,
+    pub origin: GeoOrigin,
+    pub stop: &'a Stop,
+}
+
+/// MAV_STATE_POWEROFF heartbeat: tells `sitl` the flight is over (it exits 0).
+pub fn send_poweroff(link: &mut Link) -> std::io::Result<()> {
+    let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_POWEROFF,
+        mavlink_version: 3,
+    });
+    link.send(&msg)?;
+    link.flush()
+}
+
+/// Runs until the driver is done, a signal arrives, or the link fails.
+// Each argument is a distinct resource the loop drives (link, pilot, driver, two
+// sinks, fixed setup, counters, liveness probe); bundling them would only rename them.
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    link: &mut Link,
+    pilot: &mut Pilot,
+    driver: &mut dyn Driver,
+    log: &mut AutopilotLog,
+    gcs: &mut Gcs,
+    setup: &LoopSetup,
+    stats: &mut LoopStats,
+    mut sim_alive: impl FnMut() -> Option<String>,
+) -> Result<LoopEnd, ShellError> {
+    // A timeout lets the loop notice signals and a hung simulator; in lockstep at
+    // full speed the reply arrives in microseconds, so it never fires then.
+    link.set_read_timeout(Some(Duration::from_millis(100)))?;
+    let mut prev_t_us: Option<u64> = None;
+    loop {
+        // One batch: everything up to and including the IMU sample.
+        let imu = loop {
+            if let Some(signal) = setup.stop.requested() {
+                let _ = send_poweroff(link);
+                return Ok(LoopEnd::Signal {
+                    signal,
+                    t_us: stats.last_t_us,
+                });
+            }
+            match link.recv() {
+                Ok((_, msg)) => match hil::decode(&msg, &setup.origin) {
+                    Ok(HilMsg::Imu(m)) => break m,
+                    Ok(HilMsg::Mocap(m)) => pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot),
+                    Ok(_) => {}
+                    Err(_) => stats.bad_messages += 1,
+                },
+                Err(LinkError::Timeout) => {
+                    if let Some(why) = sim_alive() {
+                        return Err(ShellError::SimClosed {
+                            t_s: stats.last_t_us as f64 * 1e-6,
+                            detail: why,
+                        });
+                    }
+                }
+                Err(LinkError::Closed) => {
+                    if let Some(signal) = setup.stop.requested() {
+                        return Ok(LoopEnd::Signal {
+                            signal,
+                            t_us: stats.last_t_us,
+                        });
+                    }
+                    return Err(ShellError::SimClosed {
+                        t_s: stats.last_t_us as f64 * 1e-6,
+                        detail: sim_alive().unwrap_or_default(),
+                    });
+                }
+                Err(e) => return Err(ShellError::Io(std::io::Error::other(e.to_string()))),
+            }
+        };
+        let t_us = imu.time_us;
+        pilot.on_imu(t_us, imu.gyro_radps, imu.accel_mps2);
+        let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref());
+        if cmd.done {
+            send_poweroff(link)?;
+            log.flush()?;
+            return Ok(LoopEnd::Done { t_us });
+        }
+        if cmd.hold_integrators {
+            pilot.reset_controller();
+        }
+        // dt from the timestamps (PX4's way), the nominal period when they are odd.
+        let dt_s = match prev_t_us {
+            Some(p) if t_us > p && t_us - p <= 100_000 => (t_us - p) as f64 * 1e-6,
+            _ => setup.nominal_dt_s,
+        };
+        prev_t_us = Some(t_us);
+        let out = pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s);
+        let f_max = setup.rotor_max_n;
+        let act = ActuatorMsg {
+            time_us: t_us,
+            rotor_frac: out.rotor_cmd_n.map(|f| (f / f_max).clamp(0.0, 1.0)),
+            armed: cmd.armed,
+            lockstep: true,
+        };
+        link.send(&hil::encode_actuators(&act))?;
+        link.flush()?;
+        log.row(
+            t_us,
+            cmd.phase,
+            cmd.armed,
+            &cmd.setpoint,
+            &out,
+            pilot.healthy(t_us),
+        )?;
+        driver.after_tick(t_us, &cmd, &out);
+        gcs.tick(t_us, cmd.armed, cmd.armed);
+        stats.ticks += 1;
+        stats.last_t_us = t_us;
+    }
+}

@@ -1,0 +1,197 @@
+//! Flight logs: one folder per flight holding `autopilot.csv` (this process, one
+//! row per control tick) and `truth.csv` (written by `sitl`, one row per step),
+//! both keyed by `time_us` (simulation time) and loadable with
+//! `numpy.genfromtxt(path, delimiter=",", names=True)` or `pandas.read_csv(path)`.
+//! Columns are documented in docs/logs.md.
+
+use autopilot::control::VehicleState;
+use autopilot::pilot::PilotOutput;
+use mission::FlatOutput;
+use qball::Vec3;
+use simlink::csvlog::CsvLog;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Columns of autopilot.csv after `time_us`.
+pub const AUTOPILOT_COLUMNS: [&str; 30] = [
+    "time_us",
+    "phase",
+    "armed",
+    "sp_x_m",
+    "sp_y_m",
+    "sp_z_m",
+    "sp_yaw_rad",
+    "est_x_m",
+    "est_y_m",
+    "est_z_m",
+    "est_vx_mps",
+    "est_vy_mps",
+    "est_vz_mps",
+    "est_qw",
+    "est_qx",
+    "est_qy",
+    "est_qz",
+    "est_wx_radps",
+    "est_wy_radps",
+    "est_wz_radps",
+    "thrust_n",
+    "tau_x_nm",
+    "tau_y_nm",
+    "tau_z_nm",
+    "cmd1_n",
+    "cmd2_n",
+    "cmd3_n",
+    "cmd4_n",
+    "recovery",
+    "healthy",
+];
+
+/// A new, unique log folder under `root` (created).
+pub fn new_log_dir(root: &Path, name: &str) -> std::io::Result<PathBuf> {
+    // The wall clock only names the folder; it never reaches the flight.
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let dir = root.join(format!("{name}-{stamp}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}
+
+/// The autopilot's per-tick log.
+pub struct AutopilotLog {
+    csv: CsvLog,
+}
+
+impl AutopilotLog {
+    pub fn create(dir: &Path) -> std::io::Result<Self> {
+        Ok(Self {
+            csv: CsvLog::create(&dir.join("autopilot.csv"), &AUTOPILOT_COLUMNS)?,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn row(
+        &mut self,
+        time_us: u64,
+        phase: f64,
+        armed: bool,
+        sp: &FlatOutput,
+        out: &PilotOutput,
+        healthy: bool,
+    ) -> std::io::Result<()> {
+        let est = out
+            .estimate
+            .unwrap_or(VehicleState::at_rest(Vec3::from_element(f64::NAN)));
+        let q = nalgebra::UnitQuaternion::from_matrix(&est.rot);
+        let w = out.output.map(|o| o.wrench);
+        let (thrust, tau) = w.map_or((f64::NAN, Vec3::from_element(f64::NAN)), |w| {
+            (w.thrust_n, w.torque_nm)
+        });
+        let c = out.rotor_cmd_n;
+        let v = [
+            phase,
+            f64::from(u8::from(armed)),
+            sp.pos_m.x,
+            sp.pos_m.y,
+            sp.pos_m.z,
+            sp.yaw_rad,
+            est.pos_m.x,
+            est.pos_m.y,
+            est.pos_m.z,
+            est.vel_mps.x,
+            est.vel_mps.y,
+            est.vel_mps.z,
+            q.w,
+            q.i,
+            q.j,
+            q.k,
+            est.rate_radps.x,
+            est.rate_radps.y,
+            est.rate_radps.z,
+            thrust,
+            tau.x,
+            tau.y,
+            tau.z,
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            f64::from(u8::from(out.recovery)),
+            f64::from(u8::from(healthy)),
+        ];
+        self.csv.row(time_us, &v)
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.csv.flush()
+    }
+}
+
+/// Ground truth read back from `truth.csv`.
+pub struct Truth {
+    /// time_us → (position, velocity, on_ground).
+    pub rows: HashMap<u64, (Vec3, Vec3, bool)>,
+    /// Rows in time order (time_us).
+    pub times: Vec<u64>,
+}
+
+impl Truth {
+    /// Reads `truth.csv`; missing or malformed lines are skipped.
+    pub fn read(path: &Path) -> std::io::Result<Truth> {
+        let text = std::fs::read_to_string(path)?;
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name);
+        let needed = [
+            "time_us",
+            "x_m",
+            "y_m",
+            "z_m",
+            "vx_mps",
+            "vy_mps",
+            "vz_mps",
+            "on_ground",
+        ];
+        let idx: Vec<usize> = needed.iter().filter_map(|n| col(n)).collect();
+        if idx.len() != needed.len() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("{}: header lacks one of {needed:?}", path.display()),
+            ));
+        }
+        let mut rows = HashMap::new();
+        let mut times = Vec::new();
+        for line in lines {
+            let f: Vec<&str> = line.split(',').collect();
+            let get = |i: usize| f.get(idx[i]).and_then(|s| s.trim().parse::<f64>().ok());
+            let Some(t) = f.get(idx[0]).and_then(|s| s.trim().parse::<u64>().ok()) else {
+                continue;
+            };
+            let vals: Option<Vec<f64>> = (1..needed.len()).map(get).collect();
+            let Some(v) = vals else { continue };
+            rows.insert(
+                t,
+                (
+                    Vec3::new(v[0], v[1], v[2]),
+                    Vec3::new(v[3], v[4], v[5]),
+                    v[6] > 0.5,
+                ),
+            );
+            times.push(t);
+        }
+        Ok(Truth { rows, times })
+    }
+
+    /// Speed just before the last time the vehicle touched the floor.
+    pub fn last_touchdown_speed_mps(&self) -> Option<f64> {
+        let mut speed = None;
+        for w in self.times.windows(2) {
+            let (a, b) = (self.rows.get(&w[0]), self.rows.get(&w[1]));
+            if let (Some((_, va, false)), Some((_, _, true))) = (a, b) {
+                speed = Some(va.norm());
+            }
+        }
+        speed
+    }
+}

@@ -1,0 +1,329 @@
+//! One run of the two processes: spawn `sitl`, connect, fly in lockstep, stop
+//! both cleanly, and (for `fly`) report the flight from the two logs.
+
+use super::child::{describe, SitlArgs, SitlChild};
+use super::gcs::Gcs;
+use super::lockstep::{self, Driver, DriverCommand, LoopEnd, LoopSetup, LoopStats};
+use super::logs::{new_log_dir, AutopilotLog, Truth};
+use super::signals::Stop;
+use super::{ShellError, Speed};
+use autopilot::config::Config;
+use autopilot::control::VehicleState;
+use autopilot::flight::{phase_code, Flight, FlyOutput, Recorder};
+use autopilot::pilot::{Pilot, PilotOutput};
+use mission::{FlatOutput, MissionFile, Phase};
+use qball::Vec3;
+use simlink::transport::{Endpoint, Link};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Everything one run needs.
+pub struct Session<'a> {
+    pub cfg: &'a Config,
+    pub config_path: Option<&'a Path>,
+    pub instance: u16,
+    pub speed: Speed,
+    pub seed: u64,
+    pub log_root: &'a Path,
+    pub sim: Option<String>,
+}
+
+/// Serve mode: on the floor, disarmed, until a signal (the GCS side arrives next stage).
+struct Hold {
+    pos_m: Vec3,
+    yaw_rad: f64,
+}
+
+impl Driver for Hold {
+    fn command(&mut self, _t_us: u64, _est: Option<&VehicleState>) -> DriverCommand {
+        DriverCommand {
+            setpoint: FlatOutput::hold(self.pos_m, self.yaw_rad),
+            armed: false,
+            hold_integrators: true,
+            phase: 0.0,
+            done: false,
+        }
+    }
+}
+
+/// Mission mode: the Appendix B commander, recording what it flew.
+struct MissionDriver {
+    flight: Flight,
+    records: Vec<(u64, Phase, Vec3)>,
+    motors_off_us: Option<u64>,
+    completed: bool,
+}
+
+impl Driver for MissionDriver {
+    fn command(&mut self, t_us: u64, est: Option<&VehicleState>) -> DriverCommand {
+        let c = self.flight.command(t_us, est);
+        if c.done {
+            self.completed = true;
+            self.motors_off_us.get_or_insert(t_us);
+        } else if !c.motors_on && c.phase != Phase::Takeoff {
+            self.motors_off_us.get_or_insert(t_us);
+        }
+        let timed_out = t_us as f64 * 1e-6 > self.flight.time_limit_s;
+        DriverCommand {
+            setpoint: c.setpoint,
+            armed: c.motors_on,
+            hold_integrators: c.hold_integrators,
+            phase: phase_code(c.phase),
+            done: c.done || timed_out,
+        }
+    }
+
+    fn after_tick(&mut self, t_us: u64, cmd: &DriverCommand, _out: &PilotOutput) {
+        let phase = mission_phase(cmd.phase);
+        self.records.push((t_us, phase, cmd.setpoint.pos_m));
+    }
+}
+
+fn mission_phase(code: f64) -> Phase {
+    match code as u8 {
+        0 => Phase::Takeoff,
+        1 => Phase::Transfer,
+        2 => Phase::Track,
+        3 => Phase::Land,
+        _ => Phase::Done,
+    }
+}
+
+struct Running {
+    child: SitlChild,
+    link: Link,
+    log_dir: PathBuf,
+    pilot: Pilot,
+    stop: Stop,
+    gcs: Gcs,
+}
+
+impl Session<'_> {
+    fn check(&self) -> Result<(), ShellError> {
+        let imu = self.cfg.sim.sensors.imu_rate_hz;
+        let ctrl = self.cfg.autopilot.control_rate_hz;
+        if (imu - ctrl).abs() > 1e-9 {
+            return Err(ShellError::Setup(format!(
+                "autopilot.control_rate_hz ({ctrl}) must equal sim.sensors.imu_rate_hz ({imu}): over the simulator link the autopilot runs one control tick per HIL_SENSOR"
+            )));
+        }
+        Ok(())
+    }
+
+    fn start(&self, name: &str, start: (f64, f64, f64)) -> Result<Running, ShellError> {
+        self.check()?;
+        let stop = Stop::install()?;
+        let log_dir = new_log_dir(self.log_root, name)?;
+        eprintln!("autopilot: logs in {}", log_dir.display());
+        let listen = match &self.sim {
+            Some(ep) => ep.clone(),
+            None => format!(
+                "unix:{}",
+                std::env::temp_dir()
+                    .join(format!(
+                        "qball-sim-{}-{}.sock",
+                        std::process::id(),
+                        self.instance
+                    ))
+                    .display()
+            ),
+        };
+        let ep: Endpoint = listen
+            .parse()
+            .map_err(|e| ShellError::Setup(format!("--sim {listen}: {e}")))?;
+        let mut child = SitlChild::spawn(&SitlArgs {
+            instance: self.instance,
+            config: self.config_path,
+            seed: self.seed,
+            speed: self.speed,
+            listen: listen.clone(),
+            log_dir: &log_dir,
+            start,
+        })?;
+        // Retry until the simulator listens; give up if it died or after 10 s.
+        let began = Instant::now();
+        let mut link = loop {
+            match Link::connect(&ep, Duration::from_millis(200)) {
+                Ok(l) => break l,
+                Err(e) => {
+                    if let Some(status) = child.try_status() {
+                        return Err(ShellError::Setup(format!(
+                            "sitl did not start{}",
+                            describe(Some(status))
+                        )));
+                    }
+                    if began.elapsed() > Duration::from_secs(10) {
+                        return Err(ShellError::Setup(format!(
+                            "cannot connect to the simulator at {listen}: {e}"
+                        )));
+                    }
+                }
+            }
+        };
+        let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
+        link.set_ids(system_id, 1);
+        let gcs = Gcs::new(&self.cfg.gcs.udp_out, system_id);
+        Ok(Running {
+            child,
+            link,
+            log_dir,
+            pilot: Pilot::new(&self.cfg.autopilot),
+            stop,
+            gcs,
+        })
+    }
+
+    fn run_loop(
+        &self,
+        r: &mut Running,
+        driver: &mut dyn Driver,
+        stats: &mut LoopStats,
+    ) -> Result<LoopEnd, ShellError> {
+        let mut log = AutopilotLog::create(&r.log_dir)?;
+        let setup = LoopSetup {
+            rotor_max_n: self.cfg.sim.vehicle.rotor_max_n,
+            nominal_dt_s: 1.0 / self.cfg.autopilot.control_rate_hz,
+            origin: simlink::frames::GeoOrigin::default(),
+            stop: &r.stop,
+        };
+        let child = &mut r.child;
+        let result = lockstep::run(
+            &mut r.link,
+            &mut r.pilot,
+            driver,
+            &mut log,
+            &mut r.gcs,
+            &setup,
+            stats,
+            || child.try_status().map(|s| describe(Some(s))),
+        );
+        log.flush()?;
+        result
+    }
+
+    /// `autopilot sitl`: until SIGINT/SIGTERM.
+    pub fn serve(&self) -> Result<ExitCode, ShellError> {
+        let mut r = self.start("sitl", (0.0, 0.0, 0.0))?;
+        eprintln!(
+            "autopilot: vehicle {} up (simulator speed {}); heartbeats to {:?}; Ctrl-C stops",
+            1 + u32::from(self.instance),
+            self.speed,
+            self.cfg.gcs.udp_out
+        );
+        let mut driver = Hold {
+            pos_m: Vec3::zeros(),
+            yaw_rad: 0.0,
+        };
+        let mut stats = LoopStats::default();
+        let end = self.run_loop(&mut r, &mut driver, &mut stats);
+        let status = r.child.finish(Duration::from_secs(2));
+        match end {
+            Ok(LoopEnd::Signal { signal, t_us }) => {
+                eprintln!(
+                    "autopilot: stopped by signal {signal} at t = {:.3} s",
+                    t_us as f64 * 1e-6
+                );
+                Ok(ExitCode::from(128u8.saturating_add(signal as u8)))
+            }
+            Ok(LoopEnd::Done { .. }) => Ok(ExitCode::SUCCESS),
+            Err(e) => {
+                let e = match e {
+                    ShellError::SimClosed { t_s, detail } if detail.is_empty() => {
+                        ShellError::SimClosed {
+                            t_s,
+                            detail: describe(status),
+                        }
+                    }
+                    other => other,
+                };
+                eprintln!("autopilot: {e}");
+                Ok(ExitCode::from(e.exit_code()))
+            }
+        }
+    }
+
+    /// `autopilot fly`: one mission, then the report.
+    pub fn fly(&self, file: &MissionFile, json: bool) -> Result<ExitCode, ShellError> {
+        let flight = Flight::new(file).map_err(|e| ShellError::Setup(e.to_string()))?;
+        let (p0, _) = flight.start_pose();
+        let yaw = flight.start_yaw_rad();
+        let began = Instant::now();
+        let mut r = self.start(&file.name, (p0.x, p0.y, yaw))?;
+        let mut driver = MissionDriver {
+            flight,
+            records: Vec::new(),
+            motors_off_us: None,
+            completed: false,
+        };
+        let mut stats = LoopStats::default();
+        let end = self.run_loop(&mut r, &mut driver, &mut stats);
+        let status = r.child.finish(Duration::from_secs(5));
+        let wall_s = began.elapsed().as_secs_f64();
+        let end_us = match end {
+            Ok(LoopEnd::Done { t_us }) => t_us,
+            Ok(LoopEnd::Signal { signal, t_us }) => {
+                eprintln!(
+                    "autopilot: stopped by signal {signal} at t = {:.3} s; logs in {}",
+                    t_us as f64 * 1e-6,
+                    r.log_dir.display()
+                );
+                return Ok(ExitCode::from(128u8.saturating_add(signal as u8)));
+            }
+            Err(e) => {
+                let e = match e {
+                    ShellError::SimClosed { t_s, detail } if detail.is_empty() => {
+                        ShellError::SimClosed {
+                            t_s,
+                            detail: describe(status),
+                        }
+                    }
+                    other => other,
+                };
+                eprintln!("autopilot: {e}; logs in {}", r.log_dir.display());
+                return Ok(ExitCode::from(e.exit_code()));
+            }
+        };
+        if status.is_none_or(|s| !s.success()) {
+            eprintln!("autopilot: warning: sitl ended badly{}", describe(status));
+        }
+        let truth = Truth::read(&r.log_dir.join("truth.csv"))?;
+        let mut rec = Recorder::default();
+        for (t, phase, sp) in &driver.records {
+            if let Some((p, _, _)) = truth.rows.get(t) {
+                rec.push(*t, *phase, sp, p);
+            }
+        }
+        if let Some((p, _, _)) = driver.motors_off_us.and_then(|t| truth.rows.get(&t)) {
+            rec.touchdown(*p);
+        }
+        let report = rec.report(
+            &file.name,
+            &self.cfg.autopilot.controller.to_string(),
+            self.seed,
+            end_us,
+            driver.completed,
+            driver.flight.landing_point_m(),
+            truth.last_touchdown_speed_mps(),
+            r.pilot.recovery_ticks(),
+        );
+        let out = FlyOutput::new(report, wall_s);
+        let completed = out.report.completed;
+        if json {
+            match serde_json::to_string_pretty(
+                &serde_json::json!({"log_dir": r.log_dir, "ticks": stats.ticks, "bad_messages": stats.bad_messages, "flight": out}),
+            ) {
+                Ok(s) => println!("{s}"),
+                Err(e) => return Err(ShellError::Setup(e.to_string())),
+            }
+        } else {
+            print!("{}", out.to_text());
+            println!("logs: {}", r.log_dir.display());
+        }
+        Ok(if completed {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        })
+    }
+}
