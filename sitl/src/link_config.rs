@@ -10,7 +10,8 @@ use crate::config::ConfigError;
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
-    /// Host (name or IP) the simulator listens on and the autopilot connects to.
+    /// IP address (v4 or v6 literal, no host names: the link's endpoints are
+    /// `tcp:<ip>:<port>`) the simulator listens on and the autopilot connects to.
     /// Choice: "127.0.0.1" (loopback: nothing outside the machine can connect).
     pub tcp_host: String,
     /// TCP port of instance 0. Source: PX4's simulator port, 4560.
@@ -44,6 +45,12 @@ impl LinkConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.tcp_host.trim().is_empty() {
             return Err(ConfigError::invalid("tcp_host", "must not be empty"));
+        }
+        if self.tcp_host.parse::<std::net::IpAddr>().is_err() {
+            return Err(ConfigError::invalid(
+                "tcp_host",
+                format!("{:?} is not an IP address", self.tcp_host),
+            ));
         }
         Ok(())
     }
@@ -83,5 +90,18 @@ mod tests {
             "tcp_host: must not be empty"
         );
         LinkConfig::default().validate().unwrap();
+        let name = LinkConfig {
+            tcp_host: "localhost".into(),
+            ..LinkConfig::default()
+        };
+        assert_eq!(
+            name.validate().unwrap_err().to_string(),
+            "tcp_host: \"localhost\" is not an IP address"
+        );
+        let v6 = LinkConfig {
+            tcp_host: "::1".into(),
+            ..LinkConfig::default()
+        };
+        v6.validate().unwrap();
     }
 }

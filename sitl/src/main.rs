@@ -1,70 +1,48 @@
-//! `sitl`: the simulated vehicle as a process.
+//! `sitl`: the simulated Quanser Qball as a process, served to one autopilot
+//! over MAVLink 2 in lockstep, the way PX4's simulators do it.
 //!
-//! This build offers the configuration commands; the MAVLink simulator link
-//! (HIL_SENSOR / HIL_ACTUATOR_CONTROLS on TCP 4560, lockstep) is the next step
-//! (docs/architecture.md). The closed loop already runs in-process through
-//! `autopilot repro` and `autopilot fly-inprocess`.
+//! ```text
+//! sitl [--instance N] [--config FILE] [--seed S] [--speed 1|N|max] [--listen ENDPOINT]
+//!      [--log-dir DIR] [--start X,Y,YAW] [--parent-pid PID] [--quiet]
+//! sitl config [--print] [--config FILE]
+//! ```
+//!
+//! * `--config FILE`: the project's TOML file; `[sim]` (the plant, `SimConfig`),
+//!   `[link]` (`LinkConfig`: `tcp_host`, `tcp_port_base`) and `[autopilot]`
+//!   (not read here). Any other top-level key, or an unknown key in `[sim]` /
+//!   `[link]`, is an error naming the key (exit 2). Default: the defaults.
+//! * `--instance N` (default 0): listen on `tcp:<link.tcp_host>:<link.tcp_port_base + N>`
+//!   (4560 + N by default, PX4's port); `--listen tcp:IP:PORT|unix:/path` overrides.
+//! * `--seed S` (default 1): plant (gusts) gets S, sensors S ^ 0x5eed_5e45_0000_0001,
+//!   as in the in-process runner.
+//! * `--speed max` (default): as fast as the autopilot answers; `--speed N`: sim
+//!   time ≤ N × wall time (pacing only: every step still waits for the autopilot).
+//! * `--log-dir DIR`: `DIR/truth.csv`, the true state per step (columns in
+//!   `shell::truth_log`).
+//! * `--start X,Y,YAW`: at rest on the floor at (X, Y, 0) m, heading YAW rad (default 0,0,0).
+//! * `--parent-pid PID`: exit 4 as soon as our parent is no longer PID (no orphans).
+//! * `--quiet`: no "listening" and statistics lines.
+//!
+//! Protocol (sim = server, one connection; frames per `simlink`):
+//! on accept the t = 0 batch goes out; then per step the sim waits for one
+//! HIL_ACTUATOR_CONTROLS (other messages are counted and ignored), steps the plant
+//! one IMU period (2 ms by default) with rotor force = clamp(controls[i], 0, 1) ·
+//! f_max (0 when not armed), and sends the next batch: HIL_STATE_QUATERNION
+//! (truth), ODOMETRY (mocap, when a sample fell due: every 5th step at 500/100 Hz)
+//! and HIL_SENSOR (IMU) LAST, which closes the batch; one flush per batch. An
+//! actuator time_usec other than the sim time is counted as a lockstep mismatch
+//! (warned once) and applied. A HEARTBEAT with MAV_STATE_POWEROFF ends the flight.
+//!
+//! Exit codes: 0 POWEROFF heartbeat; 1 I/O error (bind, socket, log); 2 bad
+//! command line or configuration; 3 link closed without POWEROFF; 4 parent gone
+//! (`--parent-pid`); 130 SIGINT; 143 SIGTERM. Every exit after listening flushes
+//! the log and (unless `--quiet`) prints one statistics line to stderr.
+//!
+//! `sitl config --print` prints the `[sim]` and `[link]` tables with every
+//! default (and `[autopilot]` as given), a valid `--config` file.
 
-use clap::{Parser, Subcommand};
-use sitl::SimConfig;
-use std::path::PathBuf;
-use std::process::ExitCode;
+mod shell;
 
-#[derive(Parser)]
-#[command(
-    name = "sitl",
-    version,
-    about = "Simulated Quanser Qball: rigid body (5), actual model (28)-(29), actuators (27), seeded sensors"
-)]
-struct Cli {
-    /// Simulator configuration (TOML, the `[sim]` table of the autopilot's file without the header).
-    #[arg(long, global = true)]
-    config: Option<PathBuf>,
-    #[command(subcommand)]
-    cmd: Cmd,
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Validate the configuration and optionally print it with every default.
-    Config {
-        #[arg(long)]
-        print: bool,
-    },
-}
-
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let cfg = match &cli.config {
-        None => SimConfig::default(),
-        Some(p) => match std::fs::read_to_string(p) {
-            Err(e) => {
-                eprintln!("error: cannot read {}: {e}", p.display());
-                return ExitCode::from(2);
-            }
-            Ok(text) => match SimConfig::from_toml_str(&text) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {}: {e}", p.display());
-                    return ExitCode::from(2);
-                }
-            },
-        },
-    };
-    match cli.cmd {
-        Cmd::Config { print } => {
-            if print {
-                match toml::to_string_pretty(&cfg) {
-                    Ok(t) => print!("{t}"),
-                    Err(e) => {
-                        eprintln!("error: cannot print configuration: {e}");
-                        return ExitCode::from(2);
-                    }
-                }
-            } else {
-                println!("configuration is valid");
-            }
-            ExitCode::SUCCESS
-        }
-    }
+fn main() -> std::process::ExitCode {
+    shell::cli::main()
 }

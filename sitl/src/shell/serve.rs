@@ -1,0 +1,487 @@
+//! The lockstep server: one autopilot connection, one actuator message per
+//! step, one batch of samples back.
+//!
+//! Batch of a step (one flush): HIL_STATE_QUATERNION (truth), ODOMETRY (mocap,
+//! when a sample fell due) and HIL_SENSOR (IMU) LAST: the IMU marks the end of
+//! the batch. The t = 0 batch goes out as soon as the autopilot connects.
+
+use std::io;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use simlink::common::MavMessage;
+use simlink::{
+    decode, encode_imu, encode_mocap, encode_truth, CsvLog, Endpoint, GeoOrigin, HilMsg, ImuMsg,
+    Link, LinkError, Listener, MocapMsg, TruthMsg,
+};
+use sitl::{SimConfig, StepOutput, Stepper};
+
+use super::truth_log::{fill_row, TRUTH_COLUMNS, VALUES};
+
+/// Exit codes of the serving process.
+pub mod exit {
+    /// The autopilot sent HEARTBEAT with MAV_STATE_POWEROFF: flight over.
+    pub const POWEROFF: u8 = 0;
+    /// I/O error (bind, socket, log file).
+    pub const IO: u8 = 1;
+    /// Bad command line or configuration.
+    pub const USAGE: u8 = 2;
+    /// The autopilot closed the link without a POWEROFF heartbeat.
+    pub const LINK_CLOSED: u8 = 3;
+    /// `--parent-pid` is no longer our parent.
+    pub const PARENT_GONE: u8 = 4;
+    /// SIGINT.
+    pub const SIGINT: u8 = 130;
+    /// SIGTERM.
+    pub const SIGTERM: u8 = 143;
+}
+
+/// MAV_STATE_POWEROFF: the autopilot's "flight over".
+const MAV_STATE_POWEROFF: u8 = 7;
+/// Poll period of the non-blocking accept.
+const ACCEPT_POLL: Duration = Duration::from_millis(20);
+/// Read timeout of the link: how often signals and the parent are checked
+/// while waiting for the autopilot.
+const READ_POLL: Duration = Duration::from_millis(100);
+
+/// Pacing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    /// As fast as the autopilot answers; the wall clock is never read in the loop.
+    Max,
+    /// Simulation time ≤ factor × wall time since the connection.
+    Factor(f64),
+}
+
+/// Everything the command line decides.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    pub instance: u16,
+    pub seed: u64,
+    pub speed: Speed,
+    pub listen: String,
+    pub log_dir: Option<PathBuf>,
+    /// Start at rest on the floor at (x, y, 0), heading yaw.
+    pub start_xy_yaw: [f64; 3],
+    pub parent_pid: Option<u32>,
+    pub quiet: bool,
+}
+
+/// Why serving ended.
+#[derive(Debug)]
+enum End {
+    PowerOff,
+    LinkClosed(String),
+    ParentGone(u32),
+    Signal(u8),
+    Io(String),
+}
+
+/// Counters for the final statistics line.
+#[derive(Debug, Default)]
+struct Counters {
+    steps: u64,
+    ignored_msgs: u64,
+    decode_errors: u64,
+    lockstep_mismatches: u64,
+}
+
+/// SIGINT / SIGTERM flags.
+struct Signals {
+    int: Arc<AtomicBool>,
+    term: Arc<AtomicBool>,
+}
+
+impl Signals {
+    fn register() -> io::Result<Signals> {
+        let s = Signals {
+            int: Arc::new(AtomicBool::new(false)),
+            term: Arc::new(AtomicBool::new(false)),
+        };
+        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&s.int))?;
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&s.term))?;
+        Ok(s)
+    }
+
+    fn pending(&self) -> Option<u8> {
+        if self.term.load(Ordering::Relaxed) {
+            Some(exit::SIGTERM)
+        } else if self.int.load(Ordering::Relaxed) {
+            Some(exit::SIGINT)
+        } else {
+            None
+        }
+    }
+}
+
+/// The checks made while waiting (accept polls and read timeouts).
+fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
+    if let Some(code) = signals.pending() {
+        return Some(End::Signal(code));
+    }
+    match parent_pid {
+        Some(pid) if std::os::unix::process::parent_id() != pid => Some(End::ParentGone(pid)),
+        _ => None,
+    }
+}
+
+/// Serves one autopilot; returns the process exit code.
+pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
+    let endpoint: Endpoint = match opts.listen.parse() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("sitl: error: --listen: {e}");
+            return exit::USAGE;
+        }
+    };
+    let mut stepper = match Stepper::new(cfg, opts.seed) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("sitl: error: sim.{e}");
+            return exit::USAGE;
+        }
+    };
+    let [x, y, yaw] = opts.start_xy_yaw;
+    stepper.place(qball::Vec3::new(x, y, 0.0), yaw);
+
+    let signals = match Signals::register() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("sitl: error: cannot install signal handlers: {e}");
+            return exit::IO;
+        }
+    };
+    let mut log = match &opts.log_dir {
+        None => None,
+        Some(dir) => {
+            let path = dir.join("truth.csv");
+            match CsvLog::create(&path, &TRUTH_COLUMNS[1..]) {
+                Ok(l) => Some(l),
+                Err(e) => {
+                    eprintln!("sitl: error: cannot create {}: {e}", path.display());
+                    return exit::IO;
+                }
+            }
+        }
+    };
+
+    let listener = match Listener::bind(&endpoint) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("sitl: error: cannot listen on {endpoint}: {e}");
+            return exit::IO;
+        }
+    };
+    if let Err(e) = listener.set_nonblocking(true) {
+        eprintln!("sitl: error: {endpoint}: {e}");
+        return exit::IO;
+    }
+    if !opts.quiet {
+        let speed = match opts.speed {
+            Speed::Max => "max".to_string(),
+            Speed::Factor(f) => format!("{f}"),
+        };
+        eprintln!(
+            "sitl: listening on {} (instance {}, seed {}, speed {speed})",
+            listener.local_endpoint(),
+            opts.instance,
+            opts.seed
+        );
+    }
+
+    let mut link = loop {
+        if let Some(end) = interrupted(&signals, opts.parent_pid) {
+            return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+        }
+        match listener.accept() {
+            Ok(l) => break l,
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => std::thread::sleep(ACCEPT_POLL),
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => {
+                let end = End::Io(format!("accept on {endpoint}: {e}"));
+                return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+            }
+        }
+    };
+    // One autopilot per process: stop listening (removes a Unix socket file).
+    drop(listener);
+    if let Err(e) = link.set_read_timeout(Some(READ_POLL)) {
+        let end = End::Io(format!("link: {e}"));
+        return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+    }
+
+    // Wall clock: read here and once at the end for the statistics line; in the
+    // loop only when pacing (--speed N), never with --speed max.
+    let wall_start = Instant::now();
+    let mut counters = Counters::default();
+    let end = run(
+        &mut stepper,
+        &mut link,
+        &mut log,
+        &mut counters,
+        &signals,
+        opts,
+        cfg.vehicle.rotor_max_n,
+        wall_start,
+    );
+    let wall = wall_start.elapsed();
+    finish(
+        end,
+        &stepper,
+        Some(&link),
+        &mut log,
+        &counters,
+        Some(wall),
+        opts,
+    )
+}
+
+/// Sends one step's batch: truth, mocap if any, IMU last; one flush. Logs it.
+fn send_batch(
+    link: &mut Link,
+    out: &StepOutput,
+    origin: &GeoOrigin,
+    log: &mut Option<CsvLog>,
+    row: &mut [f64; VALUES],
+) -> Result<(), End> {
+    let truth = TruthMsg {
+        time_us: out.time_us,
+        pos_m: out.truth.pos_m,
+        vel_mps: out.truth.vel_mps,
+        rot: out.truth.rot,
+        rate_radps: out.truth.rate_radps,
+        accel_mps2: out.accel_mps2,
+    };
+    let send = |link: &mut Link, m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
+    send(link, &encode_truth(&truth, origin))?;
+    if let Some(m) = &out.mocap {
+        let mocap = MocapMsg {
+            time_us: m.time_us,
+            pos_m: m.pos_m,
+            vel_mps: m.vel_mps,
+            rot: m.rot,
+        };
+        send(link, &encode_mocap(&mocap))?;
+    }
+    let imu = ImuMsg {
+        time_us: out.imu.time_us,
+        gyro_radps: out.imu.gyro_radps,
+        accel_mps2: out.imu.accel_mps2,
+    };
+    send(link, &encode_imu(&imu))?;
+    link.flush().map_err(|e| send_error(out, e))?;
+    if let Some(l) = log {
+        fill_row(out, row);
+        l.row(out.time_us, row)
+            .map_err(|e| End::Io(format!("truth.csv: {e}")))?;
+    }
+    Ok(())
+}
+
+/// A failed send: the peer is gone (closed) or a real I/O error.
+fn send_error(out: &StepOutput, e: io::Error) -> End {
+    match e.kind() {
+        io::ErrorKind::BrokenPipe
+        | io::ErrorKind::ConnectionReset
+        | io::ErrorKind::ConnectionAborted
+        | io::ErrorKind::NotConnected => LinkClosedAt(out.time_us).into_end(Some(&e)),
+        _ => End::Io(format!("send: {e}")),
+    }
+}
+
+struct LinkClosedAt(u64);
+
+impl LinkClosedAt {
+    fn into_end(self, cause: Option<&io::Error>) -> End {
+        let t = self.0 as f64 * 1e-6;
+        End::LinkClosed(match cause {
+            None => format!("autopilot link closed without shutdown at t = {t:.3} s"),
+            Some(e) => format!("autopilot link closed without shutdown at t = {t:.3} s ({e})"),
+        })
+    }
+}
+
+/// The rotor command of one HIL_ACTUATOR_CONTROLS, N.
+fn rotor_command(rotor_frac: &[f64; 4], armed: bool, f_max: f64) -> [f64; 4] {
+    if !armed {
+        return [0.0; 4];
+    }
+    // clamp keeps NaN as NaN; the plant maps non-finite commands to 0.
+    rotor_frac.map(|f| f.clamp(0.0, 1.0) * f_max)
+}
+
+/// The lockstep loop; returns why it ended.
+#[allow(clippy::too_many_arguments)]
+fn run(
+    stepper: &mut Stepper,
+    link: &mut Link,
+    log: &mut Option<CsvLog>,
+    counters: &mut Counters,
+    signals: &Signals,
+    opts: &ServeOptions,
+    f_max: f64,
+    wall_start: Instant,
+) -> End {
+    let origin = GeoOrigin::default();
+    let mut row = [0.0; VALUES];
+    let mut out = stepper.start();
+    if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
+        return end;
+    }
+    loop {
+        // Wait for this step's actuator message.
+        let cmd = loop {
+            if let Some(code) = signals.pending() {
+                return End::Signal(code);
+            }
+            let msg = match link.recv() {
+                Ok((_, msg)) => msg,
+                Err(LinkError::Timeout) => {
+                    if let Some(end) = interrupted(signals, opts.parent_pid) {
+                        return end;
+                    }
+                    continue;
+                }
+                Err(LinkError::Closed) => return LinkClosedAt(out.time_us).into_end(None),
+                Err(LinkError::Io(e)) => {
+                    return match e.kind() {
+                        io::ErrorKind::ConnectionReset | io::ErrorKind::ConnectionAborted => {
+                            LinkClosedAt(out.time_us).into_end(Some(&e))
+                        }
+                        _ => End::Io(format!("recv: {e}")),
+                    }
+                }
+            };
+            match decode(&msg, &origin) {
+                Ok(HilMsg::Actuators(a)) => {
+                    if a.time_us != out.time_us {
+                        counters.lockstep_mismatches += 1;
+                        if counters.lockstep_mismatches == 1 {
+                            eprintln!(
+                                "sitl: warning: HIL_ACTUATOR_CONTROLS time_usec {} != sim time {} µs (lockstep mismatch; applied anyway, counted, warned once)",
+                                a.time_us, out.time_us
+                            );
+                        }
+                    }
+                    break rotor_command(&a.rotor_frac, a.armed, f_max);
+                }
+                Ok(HilMsg::Heartbeat { system_status }) if system_status == MAV_STATE_POWEROFF => {
+                    return End::PowerOff
+                }
+                Ok(_) => counters.ignored_msgs += 1,
+                Err(e) => {
+                    counters.decode_errors += 1;
+                    if counters.decode_errors == 1 {
+                        eprintln!("sitl: warning: undecodable message ({e}); counted, warned once");
+                    }
+                    // A bad actuator message still ends the step (else both
+                    // sides would wait forever): its raw controls, clamped to
+                    // [0, 1] (non-finite → 0 in the plant).
+                    if let MavMessage::HIL_ACTUATOR_CONTROLS(d) = &msg {
+                        let armed = d.mode.contains(
+                            simlink::common::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+                        );
+                        let frac = [0, 1, 2, 3].map(|i| f64::from(d.controls[i]));
+                        if d.time_usec != out.time_us {
+                            counters.lockstep_mismatches += 1;
+                        }
+                        break rotor_command(&frac, armed, f_max);
+                    }
+                }
+            }
+        };
+        out = stepper.advance(&cmd);
+        counters.steps += 1;
+        if let Speed::Factor(factor) = opts.speed {
+            let due = Duration::from_secs_f64(out.time_us as f64 * 1e-6 / factor);
+            let elapsed = wall_start.elapsed();
+            if due > elapsed {
+                std::thread::sleep(due - elapsed);
+            }
+        }
+        if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
+            return end;
+        }
+    }
+}
+
+/// Flushes the log, prints the reason and the statistics; the exit code.
+fn finish(
+    end: End,
+    stepper: &Stepper,
+    link: Option<&Link>,
+    log: &mut Option<CsvLog>,
+    counters: &Counters,
+    wall: Option<Duration>,
+    opts: &ServeOptions,
+) -> u8 {
+    let mut code = match &end {
+        End::PowerOff => exit::POWEROFF,
+        End::LinkClosed(why) => {
+            eprintln!("sitl: {why}");
+            exit::LINK_CLOSED
+        }
+        End::ParentGone(pid) => {
+            eprintln!(
+                "sitl: parent process {pid} is gone (parent is now {}): exiting",
+                std::os::unix::process::parent_id()
+            );
+            exit::PARENT_GONE
+        }
+        End::Signal(code) => {
+            let name = if *code == exit::SIGTERM {
+                "SIGTERM"
+            } else {
+                "SIGINT"
+            };
+            eprintln!("sitl: {name}: exiting");
+            *code
+        }
+        End::Io(why) => {
+            eprintln!("sitl: error: {why}");
+            exit::IO
+        }
+    };
+    if let Some(l) = log {
+        if let Err(e) = l.flush() {
+            eprintln!("sitl: error: truth.csv: {e}");
+            if code == exit::POWEROFF {
+                code = exit::IO;
+            }
+        }
+    }
+    if !opts.quiet {
+        let sim_s = stepper.time_us() as f64 * 1e-6;
+        let wall_s = wall.map_or(0.0, |w| w.as_secs_f64());
+        let rtf = if wall_s > 0.0 { sim_s / wall_s } else { 0.0 };
+        let stats = link.map(|l| l.stats()).unwrap_or_default();
+        eprintln!(
+            "sitl: {} steps, sim {sim_s:.3} s, wall {wall_s:.3} s, {rtf:.1}x real time, rx {} msgs ({} dropped, {} undecodable, {} ignored), tx {} msgs, {} lockstep mismatches",
+            counters.steps,
+            stats.rx_msgs,
+            stats.rx_dropped,
+            counters.decode_errors,
+            counters.ignored_msgs,
+            stats.tx_msgs,
+            counters.lockstep_mismatches
+        );
+    }
+    code
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotor_command_scales_clamps_and_disarms() {
+        assert_eq!(
+            rotor_command(&[0.5, 1.5, -0.1, 1.0], true, 6.0),
+            [3.0, 6.0, 0.0, 6.0]
+        );
+        assert_eq!(rotor_command(&[0.5; 4], false, 6.0), [0.0; 4]);
+        assert!(rotor_command(&[f64::NAN, 0.0, 0.0, 0.0], true, 6.0)[0].is_nan());
+    }
+}
