@@ -47,7 +47,10 @@ mod tests {
 
     #[test]
     fn tables_defaults_and_unknown_keys() {
-        assert_eq!(FileConfig::from_toml_str("").unwrap(), FileConfig::default());
+        assert_eq!(
+            FileConfig::from_toml_str("").unwrap(),
+            FileConfig::default()
+        );
         let c = FileConfig::from_toml_str(
             "[sim]\nphysics_rate_hz = 2000.0\n[link]\ntcp_port_base = 5000\n[autopilot]\nanything = { x = 1 }\n",
         )
@@ -74,6 +77,9 @@ mod tests {
     #[test]
     fn printed_defaults_parse_back() {
         let text = toml::to_string_pretty(&FileConfig::default()).unwrap();
-        assert_eq!(FileConfig::from_toml_str(&text).unwrap(), FileConfig::default());
+        assert_eq!(
+            FileConfig::from_toml_str(&text).unwrap(),
+            FileConfig::default()
+        );
     }
 }

@@ -193,7 +193,15 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
 
     let mut link = loop {
         if let Some(end) = interrupted(&signals, opts.parent_pid) {
-            return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+            return finish(
+                end,
+                &stepper,
+                None,
+                &mut log,
+                &Counters::default(),
+                None,
+                opts,
+            );
         }
         match listener.accept() {
             Ok(l) => break l,
@@ -201,7 +209,15 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
             Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
             Err(e) => {
                 let end = End::Io(format!("accept on {endpoint}: {e}"));
-                return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+                return finish(
+                    end,
+                    &stepper,
+                    None,
+                    &mut log,
+                    &Counters::default(),
+                    None,
+                    opts,
+                );
             }
         }
     };
@@ -209,7 +225,15 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     drop(listener);
     if let Err(e) = link.set_read_timeout(Some(READ_POLL)) {
         let end = End::Io(format!("link: {e}"));
-        return finish(end, &stepper, None, &mut log, &Counters::default(), None, opts);
+        return finish(
+            end,
+            &stepper,
+            None,
+            &mut log,
+            &Counters::default(),
+            None,
+            opts,
+        );
     }
 
     // Wall clock: read here and once at the end for the statistics line; in the
@@ -297,8 +321,8 @@ impl LinkClosedAt {
     fn into_end(self, cause: Option<&io::Error>) -> End {
         let t = self.0 as f64 * 1e-6;
         End::LinkClosed(match cause {
-            None => format!("autopilot link closed without shutdown at t = {t:.3} s"),
-            Some(e) => format!("autopilot link closed without shutdown at t = {t:.3} s ({e})"),
+            None => format!("autopilot link closed without shutdown at t = {t:.6} s"),
+            Some(e) => format!("autopilot link closed without shutdown at t = {t:.6} s ({e})"),
         })
     }
 }
@@ -380,9 +404,9 @@ fn run(
                     // sides would wait forever): its raw controls, clamped to
                     // [0, 1] (non-finite → 0 in the plant).
                     if let MavMessage::HIL_ACTUATOR_CONTROLS(d) = &msg {
-                        let armed = d.mode.contains(
-                            simlink::common::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-                        );
+                        let armed = d
+                            .mode
+                            .contains(simlink::common::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                         let frac = [0, 1, 2, 3].map(|i| f64::from(d.controls[i]));
                         if d.time_usec != out.time_us {
                             counters.lockstep_mismatches += 1;

@@ -19,8 +19,25 @@ use sitl::StepOutput;
 
 /// Every column, `time_us` first.
 pub const TRUTH_COLUMNS: [&str; 19] = [
-    "time_us", "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps", "qw", "qx", "qy", "qz",
-    "wx_radps", "wy_radps", "wz_radps", "f1_n", "f2_n", "f3_n", "f4_n", "on_ground",
+    "time_us",
+    "x_m",
+    "y_m",
+    "z_m",
+    "vx_mps",
+    "vy_mps",
+    "vz_mps",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "wx_radps",
+    "wy_radps",
+    "wz_radps",
+    "f1_n",
+    "f2_n",
+    "f3_n",
+    "f4_n",
+    "on_ground",
 ];
 
 /// Number of value columns after `time_us`.
