@@ -8,8 +8,8 @@
 //! ```
 //!
 //! * `--config FILE`: the project's TOML file; `[sim]` (the plant, `SimConfig`),
-//!   `[link]` (`LinkConfig`: `tcp_host`, `tcp_port_base`) and `[autopilot]`
-//!   (not read here). Any other top-level key, or an unknown key in `[sim]` /
+//!   `[link]` (`LinkConfig`: `tcp_host`, `tcp_port_base`), `[autopilot]` and
+//!   `[gcs]` (the autopilot's; accepted, not read here). Any other top-level key, or an unknown key in `[sim]` /
 //!   `[link]`, is an error naming the key (exit 2). Default: the defaults.
 //! * `--instance N` (default 0): listen on `tcp:<link.tcp_host>:<link.tcp_port_base + N>`
 //!   (4560 + N by default, PX4's port); `--listen tcp:IP:PORT|unix:/path` overrides.
@@ -39,7 +39,7 @@
 //! the log and (unless `--quiet`) prints one statistics line to stderr.
 //!
 //! `sitl config --print` prints the `[sim]` and `[link]` tables with every
-//! default (and `[autopilot]` as given), a valid `--config` file.
+//! default (and `[autopilot]` / `[gcs]` as given), a valid `--config` file.
 
 mod shell;
 

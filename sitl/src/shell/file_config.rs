@@ -1,7 +1,8 @@
 //! The project's one TOML file as the simulator reads it: `[sim]` (SimConfig),
-//! `[link]` (LinkConfig) and `[autopilot]` (someone else's: kept opaque). Any
-//! other top-level key, or an unknown key inside `[sim]` / `[link]`, is an error
-//! that names the key.
+//! `[link]` (LinkConfig), and `[autopilot]` and `[gcs]` (the autopilot's, since
+//! `autopilot::config::Config` has both: kept opaque, never interpreted here).
+//! Any other top-level key, or an unknown key inside `[sim]` / `[link]`, is an
+//! error that names the key.
 
 use std::path::Path;
 
@@ -17,6 +18,9 @@ pub struct FileConfig {
     /// The autopilot's table, not interpreted here.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub autopilot: Option<toml::Value>,
+    /// The autopilot's ground-station table, not interpreted here.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gcs: Option<toml::Value>,
 }
 
 impl FileConfig {
@@ -52,12 +56,12 @@ mod tests {
             FileConfig::default()
         );
         let c = FileConfig::from_toml_str(
-            "[sim]\nphysics_rate_hz = 2000.0\n[link]\ntcp_port_base = 5000\n[autopilot]\nanything = { x = 1 }\n",
+            "[sim]\nphysics_rate_hz = 2000.0\n[link]\ntcp_port_base = 5000\n[autopilot]\nanything = { x = 1 }\n[gcs]\nudp_out = []\n",
         )
         .unwrap();
         assert_eq!(c.sim.physics_rate_hz, 2000.0);
         assert_eq!(c.link.tcp_endpoint(2), "tcp:127.0.0.1:5002");
-        assert!(c.autopilot.is_some());
+        assert!(c.autopilot.is_some() && c.gcs.is_some());
         for (text, key) in [
             ("[sim]\nbogus_key = 1\n", "bogus_key"),
             ("[sim.sensors]\nimu_rate = 1.0\n", "imu_rate"),
