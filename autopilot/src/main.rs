@@ -73,6 +73,9 @@ enum Cmd {
         /// Simulator link endpoint (default: a Unix socket; tcp:127.0.0.1:4560 also works).
         #[arg(long)]
         sim: Option<String>,
+        /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
+        #[arg(long, conflicts_with = "sim")]
+        tcp: bool,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -94,6 +97,9 @@ enum Cmd {
         /// Simulator link endpoint (default: a Unix socket; tcp:127.0.0.1:4560+N also works).
         #[arg(long)]
         sim: Option<String>,
+        /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
+        #[arg(long, conflicts_with = "sim")]
+        tcp: bool,
     },
     /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
     Repro {
@@ -172,7 +178,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             seed,
             log_root,
             sim,
+            tcp,
         } => {
+            let sim = if tcp {
+                Some(cfg.link.tcp_endpoint(instance))
+            } else {
+                sim
+            };
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }
@@ -196,7 +208,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             instance,
             log_root,
             sim,
+            tcp,
         } => {
+            let sim = if tcp {
+                Some(cfg.link.tcp_endpoint(instance))
+            } else {
+                sim
+            };
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }

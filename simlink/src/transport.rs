@@ -339,6 +339,11 @@ pub struct Link {
     in_junk: bool,
     header: MavHeader,
     stats: LinkStats,
+    /// The read timeout, also kept here for the busy-poll path.
+    read_timeout: std::cell::Cell<Option<Duration>>,
+    /// Spin on a nonblocking socket this long before backing off (lockstep at
+    /// full speed); None = ordinary blocking reads.
+    busy_poll: Option<Duration>,
 }
 
 impl fmt::Debug for Link {
@@ -367,6 +372,8 @@ impl Link {
                 sequence: 0,
             },
             stats: LinkStats::default(),
+            read_timeout: std::cell::Cell::new(None),
+            busy_poll: None,
         })
     }
 
@@ -427,7 +434,48 @@ impl Link {
     /// Read timeout of [`Link::recv`] (None = block forever); a timeout is
     /// [`LinkError::Timeout`] and loses no buffered data.
     pub fn set_read_timeout(&self, t: Option<Duration>) -> io::Result<()> {
+        self.read_timeout.set(t);
         self.reader.set_read_timeout(t)
+    }
+
+    /// Busy-polls the socket for up to `spin` before each wait, then backs off in
+    /// 50 µs sleeps (still honouring the read timeout); None restores blocking reads.
+    ///
+    /// Why: in lockstep at full speed each step is one round trip, and on this
+    /// class of VM a sleeping process takes ~30-40 µs to be woken, several times
+    /// the work of the step. Spinning keeps both processes on their cores. Use it
+    /// only when running as fast as possible: it burns a core while waiting.
+    pub fn set_busy_poll(&mut self, spin: Option<Duration>) -> io::Result<()> {
+        match &self.reader {
+            Stream::Tcp(s) => s.set_nonblocking(spin.is_some())?,
+            Stream::Unix(s) => s.set_nonblocking(spin.is_some())?,
+        }
+        self.busy_poll = spin;
+        Ok(())
+    }
+
+    /// One read: blocking, or busy-polling with back-off.
+    fn read_some(&mut self) -> io::Result<usize> {
+        let Some(spin) = self.busy_poll else {
+            return self.reader.read(&mut self.rx[self.end..]);
+        };
+        let began = std::time::Instant::now();
+        loop {
+            match self.reader.read(&mut self.rx[self.end..]) {
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    let waited = began.elapsed();
+                    if self.read_timeout.get().is_some_and(|t| waited >= t) {
+                        return Err(e);
+                    }
+                    if waited < spin {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::sleep(Duration::from_micros(50));
+                    }
+                }
+                other => return other,
+            }
+        }
     }
 
     pub fn stats(&self) -> LinkStats {
@@ -533,7 +581,7 @@ impl Link {
                 self.start = 0;
             }
             let n = loop {
-                match self.reader.read(&mut self.rx[self.end..]) {
+                match self.read_some() {
                     Ok(n) => break n,
                     Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
                     Err(e)

@@ -12,9 +12,8 @@ use simlink::csvlog::CsvLog;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// Columns of autopilot.csv after `time_us`.
-pub const AUTOPILOT_COLUMNS: [&str; 30] = [
-    "time_us",
+/// Columns of autopilot.csv after `time_us` (which CsvLog writes first).
+pub const AUTOPILOT_COLUMNS: [&str; 29] = [
     "phase",
     "armed",
     "sp_x_m",

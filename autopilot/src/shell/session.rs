@@ -161,6 +161,11 @@ impl Session<'_> {
                 }
             }
         };
+        if self.speed == Speed::Max {
+            // Lockstep as fast as possible: never sleep between steps (see
+            // simlink::Link::set_busy_poll); 2 ms of spinning, then back off.
+            link.set_busy_poll(Some(Duration::from_millis(2)))?;
+        }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);
         let gcs = Gcs::new(&self.cfg.gcs.udp_out, system_id);

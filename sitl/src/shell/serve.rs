@@ -128,6 +128,9 @@ fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
 }
 
 /// Serves one autopilot; returns the process exit code.
+/// Spin budget of a busy-polled read before backing off, at `--speed max`.
+const BUSY_POLL: std::time::Duration = std::time::Duration::from_millis(2);
+
 pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     let endpoint: Endpoint = match opts.listen.parse() {
         Ok(e) => e,
@@ -223,6 +226,12 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     };
     // One autopilot per process: stop listening (removes a Unix socket file).
     drop(listener);
+    // As fast as possible: busy-poll the link (see simlink::Link::set_busy_poll).
+    if opts.speed == Speed::Max {
+        if let Err(e) = link.set_busy_poll(Some(BUSY_POLL)) {
+            eprintln!("sitl: warning: busy polling unavailable ({e}); using blocking reads");
+        }
+    }
     if let Err(e) = link.set_read_timeout(Some(READ_POLL)) {
         let end = End::Io(format!("link: {e}"));
         return finish(

@@ -1,0 +1,341 @@
+//! The two real processes (`autopilot` + `sitl`) over MAVLink in lockstep.
+//!
+//! These tests run the binaries the workspace build puts in target/<profile>/;
+//! `cargo test --workspace` (the README's test command) builds both.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn autopilot_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_autopilot"))
+}
+
+fn require_sitl() {
+    let sitl = autopilot_bin().with_file_name("sitl");
+    assert!(
+        sitl.is_file(),
+        "{} missing: build the workspace (cargo build -p sitl)",
+        sitl.display()
+    );
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("qball-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// Kills and reaps a child when dropped (also when an assertion fails).
+struct Guard(Option<Child>);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn fly(mission: &str, extra: &[&str], logs: &Path) -> (serde_json::Value, Output) {
+    require_sitl();
+    let out = Command::new(autopilot_bin())
+        .args([
+            "fly",
+            &repo()
+                .join("mission/missions")
+                .join(mission)
+                .display()
+                .to_string(),
+            "--json",
+            "--speed",
+            "max",
+        ])
+        .args(["--log-root", &logs.display().to_string()])
+        .args(extra)
+        .output()
+        .expect("autopilot runs");
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    (v, out)
+}
+
+fn pid_children(pid: u32) -> Vec<u32> {
+    let out = Command::new("ps")
+        .args(["-o", "pid=", "--ppid", &pid.to_string()])
+        .output()
+        .expect("ps");
+    String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .filter_map(|s| s.parse().ok())
+        .collect()
+}
+
+fn alive(pid: u32) -> bool {
+    // A zombie still has /proc/PID; look at its state.
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.contains(") Z "))
+}
+
+fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    f()
+}
+
+/// Starts `autopilot sitl` and waits until its child simulator is running.
+fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
+    require_sitl();
+    let child = Command::new(autopilot_bin())
+        .args([
+            "sitl",
+            "--speed",
+            "1",
+            "--log-root",
+            &logs.display().to_string(),
+        ])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("autopilot starts");
+    let pid = child.id();
+    let guard = Guard(Some(child));
+    let mut sitl = 0;
+    assert!(
+        wait_until(Duration::from_secs(10), || {
+            sitl = pid_children(pid).first().copied().unwrap_or(0);
+            sitl != 0
+        }),
+        "sitl child never appeared"
+    );
+    // Let it connect and fly a little simulated time.
+    std::thread::sleep(Duration::from_millis(500));
+    (guard, pid, sitl)
+}
+
+#[test]
+fn every_shipped_mission_lands_on_its_predicted_point_through_two_processes() {
+    let logs = scratch("missions");
+    for (name, _) in mission::shipped_missions() {
+        let (v, out) = fly(&format!("{name}.toml"), &[], &logs);
+        assert!(
+            out.status.success(),
+            "{name}: exit {:?}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let f = &v["flight"];
+        assert_eq!(f["completed"], true, "{name}: {v}");
+        let landing = f["landing_error_m"].as_f64().unwrap_or(f64::NAN);
+        assert!(landing < 0.05, "{name}: landing error {landing} m");
+        assert_eq!(v["bad_messages"], 0, "{name}");
+        // The in-process flight of the same mission and seed: tracking errors agree
+        // to within the noise (f32 on the wire is the only difference).
+        let cfg = autopilot::config::Config::default();
+        let file = mission::MissionFile::from_path(
+            repo().join("mission/missions").join(format!("{name}.toml")),
+        )
+        .expect("parses");
+        let inproc = autopilot::sim::fly::fly(&cfg, &file, 1, |_| {}).expect("flies");
+        let track_in = inproc
+            .phases
+            .iter()
+            .find(|p| p.name == "track")
+            .expect("track")
+            .rms_error_m;
+        let track_two = f["phases"]
+            .as_array()
+            .and_then(|ps| ps.iter().find(|p| p["name"] == "track"))
+            .and_then(|p| p["rms_error_m"].as_f64())
+            .unwrap_or(f64::NAN);
+        assert!(
+            (track_two - track_in).abs() < 0.2 * track_in + 2e-3,
+            "{name}: two-process RMS {track_two} vs in-process {track_in}"
+        );
+        for col in ["autopilot.csv", "truth.csv"] {
+            let dir = PathBuf::from(v["log_dir"].as_str().unwrap_or(""));
+            let text = std::fs::read_to_string(dir.join(col)).expect("log exists");
+            let rows = text.lines().count();
+            let ticks = v["ticks"].as_u64().unwrap_or(0) as usize;
+            assert!(
+                rows >= ticks,
+                "{name}: {col} has {rows} lines for {ticks} ticks"
+            );
+        }
+    }
+}
+
+#[test]
+fn same_seed_gives_a_bit_identical_flight() {
+    let logs = scratch("determinism");
+    let mut truth = Vec::new();
+    for _ in 0..2 {
+        let (v, out) = fly("appendix-b-lissajous.toml", &["--seed", "5"], &logs);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let dir = PathBuf::from(v["log_dir"].as_str().unwrap_or(""));
+        truth.push(std::fs::read(dir.join("truth.csv")).expect("truth log"));
+    }
+    assert!(truth[0].len() > 1000);
+    assert!(
+        truth[0] == truth[1],
+        "two flights with the same seed differ"
+    );
+}
+
+#[test]
+fn two_instances_fly_side_by_side_on_tcp() {
+    let logs = scratch("instances");
+    require_sitl();
+    let spawn = |inst: &str| {
+        Command::new(autopilot_bin())
+            .args([
+                "fly",
+                &repo()
+                    .join("mission/missions/table6-setpoint.toml")
+                    .display()
+                    .to_string(),
+                "--json",
+                "--tcp",
+                "--instance",
+                inst,
+            ])
+            .args(["--log-root", &logs.display().to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("starts")
+    };
+    let a = spawn("13");
+    let b = spawn("14");
+    for c in [a, b] {
+        let out = c.wait_with_output().expect("finishes");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+        assert!(
+            v["flight"]["landing_error_m"].as_f64().unwrap_or(1.0) < 0.05,
+            "{v}"
+        );
+    }
+}
+
+#[test]
+fn killing_the_autopilot_never_leaves_the_simulator_behind() {
+    let logs = scratch("orphan");
+    let (mut guard, pid, sitl) = serve(&[], &logs);
+    assert!(alive(sitl));
+    let _ = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status();
+    if let Some(mut c) = guard.0.take() {
+        let _ = c.wait();
+    }
+    assert!(
+        wait_until(Duration::from_secs(2), || !alive(sitl)),
+        "sitl {sitl} outlived its autopilot"
+    );
+}
+
+#[test]
+fn sigterm_stops_both_cleanly_and_flushes_the_logs() {
+    let logs = scratch("sigterm");
+    let (mut guard, pid, sitl) = serve(&[], &logs);
+    let _ = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status();
+    let status = guard.0.take().map(|mut c| c.wait().expect("wait"));
+    assert_eq!(
+        status.and_then(|s| s.code()),
+        Some(128 + 15),
+        "exit code 143 after SIGTERM"
+    );
+    assert!(wait_until(Duration::from_secs(2), || !alive(sitl)));
+    // Both logs are complete CSV: every line has the header's number of fields.
+    let dir = std::fs::read_dir(&logs)
+        .expect("logs")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .expect("a log folder");
+    for col in ["autopilot.csv", "truth.csv"] {
+        let text = std::fs::read_to_string(dir.join(col)).expect("log");
+        let mut lines = text.lines();
+        let n = lines.next().map(|h| h.split(',').count()).unwrap_or(0);
+        let mut rows = 0;
+        for l in lines {
+            assert_eq!(l.split(',').count(), n, "{col}: torn line {l:?}");
+            rows += 1;
+        }
+        assert!(
+            rows > 50,
+            "{col}: only {rows} rows in half a second of real time"
+        );
+    }
+}
+
+#[test]
+fn the_autopilot_notices_when_the_simulator_dies() {
+    let logs = scratch("simdies");
+    let (mut guard, _pid, sitl) = serve(&[], &logs);
+    let _ = Command::new("kill")
+        .args(["-KILL", &sitl.to_string()])
+        .status();
+    let mut c = guard.0.take().expect("child");
+    let t0 = Instant::now();
+    let status = loop {
+        if let Ok(Some(s)) = c.try_wait() {
+            break Some(s);
+        }
+        if t0.elapsed() > Duration::from_secs(3) {
+            let _ = c.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(
+        status.and_then(|s| s.code()),
+        Some(3),
+        "exit code 3 when the simulator vanishes"
+    );
+}
+
+#[test]
+fn a_ground_station_hears_a_quadrotor_heartbeat() {
+    let logs = scratch("heartbeat");
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").expect("udp");
+    sock.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    let port = sock.local_addr().expect("addr").port();
+    let cfg = logs.join("gcs.toml");
+    std::fs::write(&cfg, format!("[gcs]\nudp_out = [\"127.0.0.1:{port}\"]\n")).expect("config");
+    let (_guard, _pid, _sitl) = serve(
+        &["--config", &cfg.display().to_string(), "--instance", "2"],
+        &logs,
+    );
+    let mut buf = [0u8; 300];
+    let n = sock.recv(&mut buf).expect("a heartbeat within 5 s");
+    // MAVLink 2: magic 0xFD, msg id 0 (HEARTBEAT) in bytes 7..10, system id 1 + 2.
+    assert!(n >= 12 && buf[0] == 0xFD, "not MAVLink 2: {:?}", &buf[..n]);
+    assert_eq!(&buf[7..10], &[0, 0, 0], "not a HEARTBEAT");
+    assert_eq!(buf[5], 3, "system id is 1 + instance");
+    // Payload byte 4 is the MAV_TYPE: 2 = quadrotor.
+    assert_eq!(buf[10 + 4], 2, "MAV_TYPE_QUADROTOR");
+}
