@@ -126,6 +126,19 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmark the two-process link: real-time factor of `fly --speed max` (median
+    /// of several runs), the transport's loopback round trip, the bound it implies,
+    /// the in-process figure and each process's peak memory.
+    BenchLink {
+        #[arg(long, default_value = "mission/missions/appendix-b-lissajous.toml")]
+        mission: PathBuf,
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        #[arg(long, default_value = "logs/bench")]
+        log_root: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Discrete-time margins of every LARS loop at candidate control rates.
     Margins {
         #[arg(long)]
@@ -302,6 +315,89 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Cmd::BenchLink {
+            mission,
+            runs,
+            log_root,
+            json,
+        } => {
+            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let median = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            };
+            let session = shell::session::Session {
+                cfg: &cfg,
+                config_path: cli.config.as_deref(),
+                instance: 0,
+                speed: shell::Speed::Max,
+                seed: 1,
+                log_root: &log_root,
+                sim: None,
+            };
+            let mut rtf = Vec::new();
+            let mut peaks = (0u64, 0u64);
+            for _ in 0..runs.max(1) {
+                match session.fly_report(&file).map_err(|e| e.to_string())? {
+                    Ok(run) => {
+                        rtf.push(run.output.real_time_factor);
+                        peaks.0 = peaks.0.max(run.autopilot_peak_kb.unwrap_or(0));
+                        peaks.1 = peaks.1.max(run.sitl_peak_kb.unwrap_or(0));
+                    }
+                    Err(code) => return Ok(code),
+                }
+            }
+            let mut inproc = Vec::new();
+            for _ in 0..runs.max(1) {
+                let t0 = Instant::now();
+                let r = fly::fly(&cfg, &file, 1, |_| {}).map_err(|e| e.to_string())?;
+                inproc.push(r.sim_time_s / t0.elapsed().as_secs_f64().max(1e-9));
+            }
+            // The link busy-polls at --speed max: measure the round trip the same way.
+            let spin = Some(std::time::Duration::from_millis(2));
+            let rtt = |kind: &str, spin| {
+                simlink::transport::measure_round_trip_with(kind, 2000, spin)
+                    .map(|d| d.as_secs_f64())
+                    .unwrap_or(f64::NAN)
+            };
+            let (rtt_unix, rtt_tcp, rtt_blocking) =
+                (rtt("unix", spin), rtt("tcp", spin), rtt("unix", None));
+            let exchanges = cfg.sim.sensors.imu_rate_hz;
+            let bound = 1.0 / (exchanges * rtt_unix);
+            let two = median(rtf.clone());
+            let one = median(inproc);
+            let v = serde_json::json!({
+                "mission": file.name, "runs": runs, "two_process_rtf_median": two, "two_process_rtf_runs": rtf,
+                "in_process_rtf_median": one, "rtt_unix_us": rtt_unix * 1e6, "rtt_tcp_us": rtt_tcp * 1e6,
+                "rtt_unix_blocking_us": rtt_blocking * 1e6, "exchanges_per_sim_s": exchanges, "transport_bound_rtf": bound, "fraction_of_bound": two / bound,
+                "peak_rss_kb": {"autopilot": peaks.0, "sitl": peaks.1},
+            });
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+                );
+            } else {
+                println!(
+                    "{} (two processes, lockstep, Unix socket, --speed max), {} runs",
+                    file.name, runs
+                );
+                println!("  real-time factor: median {two:.0}x  runs {rtf:.0?}");
+                println!(
+                    "  in-process real-time factor: median {one:.0}x (ratio {:.1})",
+                    one / two
+                );
+                println!(
+                    "  loopback round trip (busy-polled as the link is): unix {:.1} µs, tcp {:.1} µs; blocking unix {:.1} µs",
+                    rtt_unix * 1e6,
+                    rtt_tcp * 1e6,
+                    rtt_blocking * 1e6
+                );
+                println!("  bound: 1 / ({exchanges} exchanges/s × {:.1} µs) = {bound:.0}x; achieved {:.0} % of it", rtt_unix * 1e6, 100.0 * two / bound);
+                println!("  peak RSS: autopilot {} kB, sitl {} kB", peaks.0, peaks.1);
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Cmd::Margins { json } => {
             let l = &cfg.autopilot.lars;

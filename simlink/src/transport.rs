@@ -628,6 +628,17 @@ fn temp_socket_path(tag: &str) -> PathBuf {
 /// thread as the peer: the transport cost of one lockstep step. Runs 10 % (at
 /// least 10) warm-up round trips first.
 pub fn measure_round_trip(ep_kind: &str, n: usize) -> io::Result<Duration> {
+    measure_round_trip_with(ep_kind, n, None)
+}
+
+/// As [`measure_round_trip`], with both ends busy-polling for up to `busy_poll`
+/// (see [`Link::set_busy_poll`]): the transport cost the lockstep link pays at
+/// `--speed max`.
+pub fn measure_round_trip_with(
+    ep_kind: &str,
+    n: usize,
+    busy_poll: Option<Duration>,
+) -> io::Result<Duration> {
     if n == 0 {
         return Err(io::Error::new(io::ErrorKind::InvalidInput, "n must be > 0"));
     }
@@ -645,6 +656,7 @@ pub fn measure_round_trip(ep_kind: &str, n: usize) -> io::Result<Duration> {
     let ep = listener.local_endpoint();
     let echo = std::thread::spawn(move || -> io::Result<()> {
         let mut link = listener.accept()?;
+        link.set_busy_poll(busy_poll)?;
         let reply = encode_actuators(&ActuatorMsg {
             time_us: 0,
             rotor_frac: [0.5; 4],
@@ -665,6 +677,7 @@ pub fn measure_round_trip(ep_kind: &str, n: usize) -> io::Result<Duration> {
         }
     });
     let mut link = Link::connect(&ep, Duration::from_secs(2))?;
+    link.set_busy_poll(busy_poll)?;
     link.set_read_timeout(Some(Duration::from_secs(5)))?;
     let imu = encode_imu(&ImuMsg {
         time_us: 0,

@@ -71,6 +71,11 @@ impl SitlChild {
         Ok(SitlChild { child: Some(child) })
     }
 
+    /// The child's process id while it runs.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(|c| c.id())
+    }
+
     /// The exit status if the child has exited.
     pub fn try_status(&mut self) -> Option<ExitStatus> {
         self.child

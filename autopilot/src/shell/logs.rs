@@ -9,7 +9,6 @@ use autopilot::pilot::PilotOutput;
 use mission::FlatOutput;
 use qball::Vec3;
 use simlink::csvlog::CsvLog;
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// Columns of autopilot.csv after `time_us` (which CsvLog writes first).
@@ -82,7 +81,10 @@ impl AutopilotLog {
         let est = out
             .estimate
             .unwrap_or(VehicleState::at_rest(Vec3::from_element(f64::NAN)));
-        let q = nalgebra::UnitQuaternion::from_matrix(&est.rot);
+        // Direct (non-iterative) conversion: R is orthonormal to rounding.
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(
+            &nalgebra::Rotation3::from_matrix_unchecked(est.rot),
+        );
         let w = out.output.map(|o| o.wrench);
         let (thrust, tau) = w.map_or((f64::NAN, Vec3::from_element(f64::NAN)), |w| {
             (w.thrust_n, w.torque_nm)
@@ -127,21 +129,28 @@ impl AutopilotLog {
     }
 }
 
-/// Ground truth read back from `truth.csv`.
+/// Peak resident set size (VmHWM) of process `pid` (or "self"), kB.
+pub fn peak_rss_kb(pid: &str) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Ground truth read back from `truth.csv`: (time_us, position, velocity, on_ground)
+/// in time order.
 pub struct Truth {
-    /// time_us → (position, velocity, on_ground).
-    pub rows: HashMap<u64, (Vec3, Vec3, bool)>,
-    /// Rows in time order (time_us).
-    pub times: Vec<u64>,
+    rows: Vec<(u64, Vec3, Vec3, bool)>,
 }
 
 impl Truth {
-    /// Reads `truth.csv`; missing or malformed lines are skipped.
+    /// Streams `truth.csv` (a long flight's file is megabytes: never held whole);
+    /// malformed lines are skipped.
     pub fn read(path: &Path) -> std::io::Result<Truth> {
-        let text = std::fs::read_to_string(path)?;
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-        let col = |name: &str| header.iter().position(|h| *h == name);
+        use std::io::BufRead;
+        let file = std::io::BufReader::new(std::fs::File::open(path)?);
+        let mut lines = file.lines();
+        let header = lines.next().transpose()?.unwrap_or_default();
+        let header: Vec<&str> = header.split(',').collect();
         let needed = [
             "time_us",
             "x_m",
@@ -152,45 +161,53 @@ impl Truth {
             "vz_mps",
             "on_ground",
         ];
-        let idx: Vec<usize> = needed.iter().filter_map(|n| col(n)).collect();
+        let idx: Vec<usize> = needed
+            .iter()
+            .filter_map(|n| header.iter().position(|h| h == n))
+            .collect();
         if idx.len() != needed.len() {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
                 format!("{}: header lacks one of {needed:?}", path.display()),
             ));
         }
-        let mut rows = HashMap::new();
-        let mut times = Vec::new();
+        let mut rows = Vec::new();
         for line in lines {
+            let line = line?;
             let f: Vec<&str> = line.split(',').collect();
-            let get = |i: usize| f.get(idx[i]).and_then(|s| s.trim().parse::<f64>().ok());
             let Some(t) = f.get(idx[0]).and_then(|s| s.trim().parse::<u64>().ok()) else {
                 continue;
             };
-            let vals: Option<Vec<f64>> = (1..needed.len()).map(get).collect();
+            let vals: Option<Vec<f64>> = idx[1..]
+                .iter()
+                .map(|&i| f.get(i).and_then(|s| s.trim().parse::<f64>().ok()))
+                .collect();
             let Some(v) = vals else { continue };
-            rows.insert(
+            rows.push((
                 t,
-                (
-                    Vec3::new(v[0], v[1], v[2]),
-                    Vec3::new(v[3], v[4], v[5]),
-                    v[6] > 0.5,
-                ),
-            );
-            times.push(t);
+                Vec3::new(v[0], v[1], v[2]),
+                Vec3::new(v[3], v[4], v[5]),
+                v[6] > 0.5,
+            ));
         }
-        Ok(Truth { rows, times })
+        rows.sort_by_key(|r| r.0);
+        Ok(Truth { rows })
+    }
+
+    /// The true position at `time_us`, if a row has that time.
+    pub fn pos_at(&self, time_us: u64) -> Option<Vec3> {
+        self.rows
+            .binary_search_by_key(&time_us, |r| r.0)
+            .ok()
+            .map(|i| self.rows[i].1)
     }
 
     /// Speed just before the last time the vehicle touched the floor.
     pub fn last_touchdown_speed_mps(&self) -> Option<f64> {
-        let mut speed = None;
-        for w in self.times.windows(2) {
-            let (a, b) = (self.rows.get(&w[0]), self.rows.get(&w[1]));
-            if let (Some((_, va, false)), Some((_, _, true))) = (a, b) {
-                speed = Some(va.norm());
-            }
-        }
-        speed
+        self.rows
+            .windows(2)
+            .filter(|w| !w[0].3 && w[1].3)
+            .last()
+            .map(|w| w[0].2.norm())
     }
 }

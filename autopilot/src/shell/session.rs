@@ -4,7 +4,7 @@
 use super::child::{describe, SitlArgs, SitlChild};
 use super::gcs::Gcs;
 use super::lockstep::{self, Driver, DriverCommand, LoopEnd, LoopSetup, LoopStats};
-use super::logs::{new_log_dir, AutopilotLog, Truth};
+use super::logs::{new_log_dir, peak_rss_kb, AutopilotLog, Truth};
 use super::signals::Stop;
 use super::{ShellError, Speed};
 use autopilot::config::Config;
@@ -53,6 +53,10 @@ struct MissionDriver {
     records: Vec<(u64, Phase, Vec3)>,
     motors_off_us: Option<u64>,
     completed: bool,
+    /// The simulator's pid and its peak RSS seen so far (kB), sampled once per
+    /// 500 ticks (VmHWM only grows, so sampling loses nothing but the last second).
+    sitl_pid: Option<u32>,
+    sitl_peak_kb: Option<u64>,
 }
 
 impl Driver for MissionDriver {
@@ -77,6 +81,11 @@ impl Driver for MissionDriver {
     fn after_tick(&mut self, t_us: u64, cmd: &DriverCommand, _out: &PilotOutput) {
         let phase = mission_phase(cmd.phase);
         self.records.push((t_us, phase, cmd.setpoint.pos_m));
+        if self.records.len().is_multiple_of(500) {
+            if let Some(kb) = self.sitl_pid.and_then(|p| peak_rss_kb(&p.to_string())) {
+                self.sitl_peak_kb = Some(self.sitl_peak_kb.map_or(kb, |m| m.max(kb)));
+            }
+        }
     }
 }
 
@@ -250,16 +259,50 @@ impl Session<'_> {
 
     /// `autopilot fly`: one mission, then the report.
     pub fn fly(&self, file: &MissionFile, json: bool) -> Result<ExitCode, ShellError> {
+        let run = match self.fly_report(file)? {
+            Ok(run) => run,
+            Err(code) => return Ok(code),
+        };
+        let completed = run.output.report.completed;
+        if json {
+            let v = serde_json::json!({
+                "log_dir": run.log_dir,
+                "ticks": run.ticks,
+                "bad_messages": run.bad_messages,
+                "peak_rss_kb": {"autopilot": run.autopilot_peak_kb, "sitl": run.sitl_peak_kb},
+                "flight": run.output,
+            });
+            match serde_json::to_string_pretty(&v) {
+                Ok(s) => println!("{s}"),
+                Err(e) => return Err(ShellError::Setup(e.to_string())),
+            }
+        } else {
+            print!("{}", run.output.to_text());
+            println!("logs: {}", run.log_dir.display());
+        }
+        Ok(if completed {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        })
+    }
+
+    /// Flies `file`; Ok(Err(code)) when the flight was stopped (signal, link loss)
+    /// after its message was printed.
+    pub fn fly_report(&self, file: &MissionFile) -> Result<Result<FlyRun, ExitCode>, ShellError> {
         let flight = Flight::new(file).map_err(|e| ShellError::Setup(e.to_string()))?;
         let (p0, _) = flight.start_pose();
         let yaw = flight.start_yaw_rad();
         let began = Instant::now();
         let mut r = self.start(&file.name, (p0.x, p0.y, yaw))?;
+        let sitl_pid = r.child.pid();
         let mut driver = MissionDriver {
             flight,
             records: Vec::new(),
             motors_off_us: None,
             completed: false,
+            sitl_pid,
+            sitl_peak_kb: None,
         };
         let mut stats = LoopStats::default();
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
@@ -273,7 +316,7 @@ impl Session<'_> {
                     t_us as f64 * 1e-6,
                     r.log_dir.display()
                 );
-                return Ok(ExitCode::from(128u8.saturating_add(signal as u8)));
+                return Ok(Err(ExitCode::from(128u8.saturating_add(signal as u8))));
             }
             Err(e) => {
                 let e = match e {
@@ -286,7 +329,7 @@ impl Session<'_> {
                     other => other,
                 };
                 eprintln!("autopilot: {e}; logs in {}", r.log_dir.display());
-                return Ok(ExitCode::from(e.exit_code()));
+                return Ok(Err(ExitCode::from(e.exit_code())));
             }
         };
         if status.is_none_or(|s| !s.success()) {
@@ -295,12 +338,12 @@ impl Session<'_> {
         let truth = Truth::read(&r.log_dir.join("truth.csv"))?;
         let mut rec = Recorder::default();
         for (t, phase, sp) in &driver.records {
-            if let Some((p, _, _)) = truth.rows.get(t) {
-                rec.push(*t, *phase, sp, p);
+            if let Some(p) = truth.pos_at(*t) {
+                rec.push(*t, *phase, sp, &p);
             }
         }
-        if let Some((p, _, _)) = driver.motors_off_us.and_then(|t| truth.rows.get(&t)) {
-            rec.touchdown(*p);
+        if let Some(p) = driver.motors_off_us.and_then(|t| truth.pos_at(t)) {
+            rec.touchdown(p);
         }
         let report = rec.report(
             &file.name,
@@ -312,23 +355,23 @@ impl Session<'_> {
             truth.last_touchdown_speed_mps(),
             r.pilot.recovery_ticks(),
         );
-        let out = FlyOutput::new(report, wall_s);
-        let completed = out.report.completed;
-        if json {
-            match serde_json::to_string_pretty(
-                &serde_json::json!({"log_dir": r.log_dir, "ticks": stats.ticks, "bad_messages": stats.bad_messages, "flight": out}),
-            ) {
-                Ok(s) => println!("{s}"),
-                Err(e) => return Err(ShellError::Setup(e.to_string())),
-            }
-        } else {
-            print!("{}", out.to_text());
-            println!("logs: {}", r.log_dir.display());
-        }
-        Ok(if completed {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(1)
-        })
+        Ok(Ok(FlyRun {
+            output: FlyOutput::new(report, wall_s),
+            log_dir: r.log_dir.clone(),
+            ticks: stats.ticks,
+            bad_messages: stats.bad_messages,
+            autopilot_peak_kb: peak_rss_kb("self"),
+            sitl_peak_kb: driver.sitl_peak_kb,
+        }))
     }
+}
+
+/// A finished two-process flight.
+pub struct FlyRun {
+    pub output: FlyOutput,
+    pub log_dir: PathBuf,
+    pub ticks: u64,
+    pub bad_messages: u64,
+    pub autopilot_peak_kb: Option<u64>,
+    pub sitl_peak_kb: Option<u64>,
 }
