@@ -206,8 +206,7 @@ impl Truth {
     pub fn last_touchdown_speed_mps(&self) -> Option<f64> {
         self.rows
             .windows(2)
-            .filter(|w| !w[0].3 && w[1].3)
-            .last()
+            .rfind(|w| !w[0].3 && w[1].3)
             .map(|w| w[0].2.norm())
     }
 }
