@@ -120,7 +120,7 @@ fn hover_and_yaw_step_have_ned_frd_signs_on_the_wire() {
             let hover = (cfg.sim.actual.true_mass_kg * 9.81 / 4.0 / f_max) as f32;
             // The mean command over 2 s of hover (the offset CoM makes the four
             // unequal, the sensor noise makes each tick's differ).
-            ctrl = ctrl_sum / ctrl_n.max(1.0);
+            let ctrl = ctrl_sum / ctrl_n.max(1.0);
             assert!(
                 (ctrl - hover).abs() < 0.05,
                 "mean control = {ctrl}, hover fraction {hover}"
