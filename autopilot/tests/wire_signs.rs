@@ -47,8 +47,8 @@ fn hover_and_yaw_step_have_ned_frd_signs_on_the_wire() {
     let mut pilot = Pilot::new(&cfg.autopilot);
     let origin = simlink::frames::GeoOrigin::default();
     let f_max = cfg.sim.vehicle.rotor_max_n;
-    let (mut acc_z_frd, mut gyro_z_frd_peak, mut yaw_ned, mut odo_z_ned, mut ctrl) =
-        (0.0f32, 0.0f32, 0.0f64, 0.0f32, 0.0f32);
+    let (mut acc_z_frd, mut gyro_z_frd_peak, mut yaw_ned, mut odo_z_ned) =
+        (0.0f32, 0.0f32, 0.0f64, 0.0f32);
     let mut prev = None;
     let (mut ctrl_sum, mut ctrl_n) = (0.0f32, 0.0f32);
     for _step in 0..(12 * 500) {
