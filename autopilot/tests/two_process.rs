@@ -135,7 +135,7 @@ fn every_shipped_mission_lands_on_its_predicted_point_through_two_processes() {
             out.status,
             String::from_utf8_lossy(&out.stderr)
         );
-        let f = &v["flight"];
+        let f = &v;
         assert_eq!(f["completed"], true, "{name}: {v}");
         let landing = f["landing_error_m"].as_f64().unwrap_or(f64::NAN);
         assert!(landing < 0.05, "{name}: landing error {landing} m");

@@ -59,8 +59,13 @@ impl CsvLog {
             ));
         }
         write!(self.out, "{time_us}")?;
+        // ryu: the shortest representation that parses back to the same bits, as
+        // `{}` would give, at a fraction of the cost (two logs are written per
+        // lockstep step, so this sits on the real-time path).
+        let mut buf = ryu::Buffer::new();
         for v in values {
-            write!(self.out, ",{v}")?;
+            self.out.write_all(b",")?;
+            self.out.write_all(buf.format(*v).as_bytes())?;
         }
         self.out.write_all(b"\n")
     }

@@ -265,13 +265,15 @@ impl Session<'_> {
         };
         let completed = run.output.report.completed;
         if json {
-            let v = serde_json::json!({
-                "log_dir": run.log_dir,
-                "ticks": run.ticks,
-                "bad_messages": run.bad_messages,
-                "peak_rss_kb": {"autopilot": run.autopilot_peak_kb, "sitl": run.sitl_peak_kb},
-                "flight": run.output,
-            });
+            // One flat object: the flight report's fields plus the run's own.
+            let mut v =
+                serde_json::to_value(&run.output).map_err(|e| ShellError::Setup(e.to_string()))?;
+            if let Some(obj) = v.as_object_mut() {
+                obj.insert("log_dir".into(), serde_json::json!(run.log_dir));
+                obj.insert("ticks".into(), serde_json::json!(run.ticks));
+                obj.insert("bad_messages".into(), serde_json::json!(run.bad_messages));
+                obj.insert("peak_rss_kb".into(), serde_json::json!({"autopilot": run.autopilot_peak_kb, "sitl": run.sitl_peak_kb}));
+            }
             match serde_json::to_string_pretty(&v) {
                 Ok(s) => println!("{s}"),
                 Err(e) => return Err(ShellError::Setup(e.to_string())),
