@@ -230,10 +230,16 @@ fn two_instances_fly_side_by_side_on_tcp() {
             String::from_utf8_lossy(&out.stderr)
         );
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
-        assert!(
-            v["flight"]["landing_error_m"].as_f64().unwrap_or(1.0) < 0.05,
-            "{v}"
-        );
+        assert!(v["landing_error_m"].as_f64().unwrap_or(1.0) < 0.05, "{v}");
+        for key in [
+            "real_time_factor",
+            "sim_time_s",
+            "wall_time_s",
+            "landing_error_m",
+            "phases",
+        ] {
+            assert!(v.get(key).is_some(), "--json lacks {key}");
+        }
     }
 }
 

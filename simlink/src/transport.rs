@@ -438,20 +438,25 @@ impl Link {
         self.reader.set_read_timeout(t)
     }
 
-    /// Busy-polls the socket for up to `spin` before each wait, then backs off in
-    /// 50 µs sleeps (still honouring the read timeout); None restores blocking reads.
+    /// Busy-polls the socket for up to `spin` before each wait, then falls back to
+    /// one blocking read (still honouring the read timeout); None restores blocking
+    /// reads.
     ///
     /// Why: in lockstep at full speed each step is one round trip, and on this
     /// class of VM a sleeping process takes ~30-40 µs to be woken, several times
     /// the work of the step. Spinning keeps both processes on their cores. Use it
     /// only when running as fast as possible: it burns a core while waiting.
     pub fn set_busy_poll(&mut self, spin: Option<Duration>) -> io::Result<()> {
-        match &self.reader {
-            Stream::Tcp(s) => s.set_nonblocking(spin.is_some())?,
-            Stream::Unix(s) => s.set_nonblocking(spin.is_some())?,
-        }
+        self.set_stream_nonblocking(spin.is_some())?;
         self.busy_poll = spin;
         Ok(())
+    }
+
+    fn set_stream_nonblocking(&self, on: bool) -> io::Result<()> {
+        match &self.reader {
+            Stream::Tcp(s) => s.set_nonblocking(on),
+            Stream::Unix(s) => s.set_nonblocking(on),
+        }
     }
 
     /// One read: blocking, or busy-polling with back-off.
@@ -470,7 +475,18 @@ impl Link {
                     if waited < spin {
                         std::hint::spin_loop();
                     } else {
-                        std::thread::sleep(Duration::from_micros(50));
+                        // The peer is slow (or descheduled): block properly for
+                        // the rest of the timeout, then go back to spinning.
+                        self.set_stream_nonblocking(false)?;
+                        let rest = self
+                            .read_timeout
+                            .get()
+                            .map(|t| t.saturating_sub(waited).max(Duration::from_millis(1)));
+                        self.reader.set_read_timeout(rest)?;
+                        let got = self.reader.read(&mut self.rx[self.end..]);
+                        self.reader.set_read_timeout(self.read_timeout.get())?;
+                        self.set_stream_nonblocking(true)?;
+                        return got;
                     }
                 }
                 other => return other,

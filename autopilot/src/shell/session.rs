@@ -172,8 +172,9 @@ impl Session<'_> {
         };
         if self.speed == Speed::Max {
             // Lockstep as fast as possible: never sleep between steps (see
-            // simlink::Link::set_busy_poll); 2 ms of spinning, then back off.
-            link.set_busy_poll(Some(Duration::from_millis(2)))?;
+            // simlink::Link::set_busy_poll); 200 µs of spinning (a step's round
+            // trip is ~10-20 µs), then block, so a busy machine is not made worse.
+            link.set_busy_poll(Some(Duration::from_micros(200)))?;
         }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);

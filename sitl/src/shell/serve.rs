@@ -129,7 +129,7 @@ fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
 
 /// Serves one autopilot; returns the process exit code.
 /// Spin budget of a busy-polled read before backing off, at `--speed max`.
-const BUSY_POLL: std::time::Duration = std::time::Duration::from_millis(2);
+const BUSY_POLL: std::time::Duration = std::time::Duration::from_micros(200);
 
 pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     let endpoint: Endpoint = match opts.listen.parse() {
