@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
-# The one test command (README, CI): formatting, lints, every Rust test.
+# The one test command (README, CI): formatting, lints, every Rust test, smoke runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The cores build without the MAVLink shells (no mavlink in the plant or controllers).
+cargo build --locked -q -p sitl --no-default-features --lib
+cargo build --locked -q -p autopilot --no-default-features --lib
+# Unit, integration and two-process tests (they spawn the workspace's binaries).
 cargo test --workspace --locked
-# The reproduction must run end to end and no row may diverge (exit code 1 if one does).
-cargo run --release --locked -q -p autopilot -- repro > /dev/null
+# The reproduction must run end to end and no row may diverge (exit code 1 if one does),
+# and a release two-process flight must land (exit code 0).
+cargo build --release --locked -q
+target/release/autopilot repro > /dev/null
+target/release/autopilot fly mission/missions/table6-setpoint.toml --log-root target/smoke-logs > /dev/null
 echo "all tests passed"
