@@ -93,10 +93,12 @@ fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     f()
 }
 
-/// Starts `autopilot sitl` and waits until its child simulator is running.
+/// Starts `autopilot sitl` and waits until it says it is up (connected to its
+/// simulator and flying the lockstep loop), so a test never races the start-up.
 fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
+    use std::io::BufRead;
     require_sitl();
-    let child = Command::new(autopilot_bin())
+    let mut child = Command::new(autopilot_bin())
         .args([
             "sitl",
             "--speed",
@@ -106,21 +108,31 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
         ])
         .args(extra)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("autopilot starts");
     let pid = child.id();
+    let stderr = child.stderr.take().expect("piped stderr");
     let guard = Guard(Some(child));
-    let mut sitl = 0;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains(" up (") {
+                let _ = tx.send(());
+            }
+        }
+    });
     assert!(
-        wait_until(Duration::from_secs(10), || {
-            sitl = pid_children(pid).first().copied().unwrap_or(0);
-            sitl != 0
-        }),
-        "sitl child never appeared"
+        rx.recv_timeout(Duration::from_secs(20)).is_ok(),
+        "autopilot sitl never came up"
     );
-    // Let it connect and fly a little simulated time.
-    std::thread::sleep(Duration::from_millis(500));
+    let sitl = pid_children(pid).first().copied().unwrap_or(0);
+    assert!(sitl != 0, "no sitl child");
+    // Fly a little simulated time.
+    std::thread::sleep(Duration::from_millis(300));
     (guard, pid, sitl)
 }
 

@@ -339,8 +339,6 @@ pub struct Link {
     in_junk: bool,
     header: MavHeader,
     stats: LinkStats,
-    /// The read timeout, also kept here for the busy-poll path.
-    read_timeout: std::cell::Cell<Option<Duration>>,
     /// Spin on a nonblocking socket this long before backing off (lockstep at
     /// full speed); None = ordinary blocking reads.
     busy_poll: Option<Duration>,
@@ -372,7 +370,6 @@ impl Link {
                 sequence: 0,
             },
             stats: LinkStats::default(),
-            read_timeout: std::cell::Cell::new(None),
             busy_poll: None,
         })
     }
@@ -434,7 +431,6 @@ impl Link {
     /// Read timeout of [`Link::recv`] (None = block forever); a timeout is
     /// [`LinkError::Timeout`] and loses no buffered data.
     pub fn set_read_timeout(&self, t: Option<Duration>) -> io::Result<()> {
-        self.read_timeout.set(t);
         self.reader.set_read_timeout(t)
     }
 
@@ -459,39 +455,28 @@ impl Link {
         }
     }
 
-    /// One read: blocking, or busy-polling with back-off.
+    /// One read: blocking, or busy-polling then one blocking read.
+    ///
+    /// The spin is counted in attempts, not timed, so the lockstep path never
+    /// reads a clock: each attempt is one nonblocking `recv` (≈ 0.2 µs here), so
+    /// `spin` in µs × 5 attempts ≈ the budget.
     fn read_some(&mut self) -> io::Result<usize> {
         let Some(spin) = self.busy_poll else {
             return self.reader.read(&mut self.rx[self.end..]);
         };
-        let began = std::time::Instant::now();
-        loop {
+        let attempts = (spin.as_micros() as u64).saturating_mul(5).max(1);
+        for _ in 0..attempts {
             match self.reader.read(&mut self.rx[self.end..]) {
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                    let waited = began.elapsed();
-                    if self.read_timeout.get().is_some_and(|t| waited >= t) {
-                        return Err(e);
-                    }
-                    if waited < spin {
-                        std::hint::spin_loop();
-                    } else {
-                        // The peer is slow (or descheduled): block properly for
-                        // the rest of the timeout, then go back to spinning.
-                        self.set_stream_nonblocking(false)?;
-                        let rest = self
-                            .read_timeout
-                            .get()
-                            .map(|t| t.saturating_sub(waited).max(Duration::from_millis(1)));
-                        self.reader.set_read_timeout(rest)?;
-                        let got = self.reader.read(&mut self.rx[self.end..]);
-                        self.reader.set_read_timeout(self.read_timeout.get())?;
-                        self.set_stream_nonblocking(true)?;
-                        return got;
-                    }
-                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => std::hint::spin_loop(),
                 other => return other,
             }
         }
+        // The peer is slow (or descheduled): block properly, with the read
+        // timeout, then go back to spinning for the next read.
+        self.set_stream_nonblocking(false)?;
+        let got = self.reader.read(&mut self.rx[self.end..]);
+        self.set_stream_nonblocking(true)?;
+        got
     }
 
     pub fn stats(&self) -> LinkStats {

@@ -77,6 +77,15 @@ pub fn send_poweroff(link: &mut Link) -> std::io::Result<()> {
     link.flush()
 }
 
+/// The peer went away (as opposed to a local I/O failure).
+fn link_lost(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::{BrokenPipe, ConnectionAborted, ConnectionReset, UnexpectedEof};
+    matches!(
+        e.kind(),
+        BrokenPipe | ConnectionReset | ConnectionAborted | UnexpectedEof
+    )
+}
+
 /// Runs until the driver is done, a signal arrives, or the link fails.
 // Each argument is a distinct resource the loop drives (link, pilot, driver, two
 // sinks, fixed setup, counters, liveness probe); bundling them would only rename them.
@@ -132,6 +141,12 @@ pub fn run(
                         detail: sim_alive().unwrap_or_default(),
                     });
                 }
+                Err(LinkError::Io(e)) if link_lost(&e) => {
+                    return Err(ShellError::SimClosed {
+                        t_s: stats.last_t_us as f64 * 1e-6,
+                        detail: sim_alive().unwrap_or_default(),
+                    })
+                }
                 Err(e) => return Err(ShellError::Io(std::io::Error::other(e.to_string()))),
             }
         };
@@ -160,8 +175,18 @@ pub fn run(
             armed: cmd.armed,
             lockstep: true,
         };
-        link.send(&hil::encode_actuators(&act))?;
-        link.flush()?;
+        if let Err(e) = link
+            .send(&hil::encode_actuators(&act))
+            .and_then(|()| link.flush())
+        {
+            if link_lost(&e) {
+                return Err(ShellError::SimClosed {
+                    t_s: t_us as f64 * 1e-6,
+                    detail: sim_alive().unwrap_or_default(),
+                });
+            }
+            return Err(e.into());
+        }
         log.row(
             t_us,
             cmd.phase,
