@@ -1,12 +1,36 @@
 //! Flight logs as CSV: one header line, then `time_us,<values...>` rows.
 //!
-//! Values are written with `{}`, Rust's shortest representation that parses
+//! Values are written with ryu, the shortest representation that parses
 //! back to the same f64, so numpy/pandas recover the logged bits exactly
 //! (NaN is written as `NaN`, infinities as `inf`/`-inf`, which both accept).
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
+
+/// Columns of `truth.csv`, `time_us` first: written by `sitl`, read back by
+/// `autopilot fly`; one definition so the two cannot drift (docs/logs.md).
+pub const TRUTH_COLUMNS: [&str; 19] = [
+    "time_us",
+    "x_m",
+    "y_m",
+    "z_m",
+    "vx_mps",
+    "vy_mps",
+    "vz_mps",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "wx_radps",
+    "wy_radps",
+    "wz_radps",
+    "f1_n",
+    "f2_n",
+    "f3_n",
+    "f4_n",
+    "on_ground",
+];
 
 /// A CSV log with a fixed set of columns after `time_us`.
 #[derive(Debug)]

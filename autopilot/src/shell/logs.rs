@@ -161,6 +161,9 @@ impl Truth {
             "vz_mps",
             "on_ground",
         ];
+        debug_assert!(needed
+            .iter()
+            .all(|n| simlink::csvlog::TRUTH_COLUMNS.contains(n)));
         let idx: Vec<usize> = needed
             .iter()
             .filter_map(|n| header.iter().position(|h| h == n))

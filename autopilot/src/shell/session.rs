@@ -18,6 +18,17 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+/// A "simulator link closed" error without detail gets how `sitl` ended.
+fn with_exit_detail(e: ShellError, status: Option<std::process::ExitStatus>) -> ShellError {
+    match e {
+        ShellError::SimClosed { t_s, detail } if detail.is_empty() => ShellError::SimClosed {
+            t_s,
+            detail: describe(status),
+        },
+        other => other,
+    }
+}
+
 /// Everything one run needs.
 pub struct Session<'a> {
     pub cfg: &'a Config,
@@ -243,15 +254,7 @@ impl Session<'_> {
             }
             Ok(LoopEnd::Done { .. }) => Ok(ExitCode::SUCCESS),
             Err(e) => {
-                let e = match e {
-                    ShellError::SimClosed { t_s, detail } if detail.is_empty() => {
-                        ShellError::SimClosed {
-                            t_s,
-                            detail: describe(status),
-                        }
-                    }
-                    other => other,
-                };
+                let e = with_exit_detail(e, status);
                 eprintln!("autopilot: {e}");
                 Ok(ExitCode::from(e.exit_code()))
             }
@@ -322,15 +325,7 @@ impl Session<'_> {
                 return Ok(Err(ExitCode::from(128u8.saturating_add(signal as u8))));
             }
             Err(e) => {
-                let e = match e {
-                    ShellError::SimClosed { t_s, detail } if detail.is_empty() => {
-                        ShellError::SimClosed {
-                            t_s,
-                            detail: describe(status),
-                        }
-                    }
-                    other => other,
-                };
+                let e = with_exit_detail(e, status);
                 eprintln!("autopilot: {e}; logs in {}", r.log_dir.display());
                 return Ok(Err(ExitCode::from(e.exit_code())));
             }

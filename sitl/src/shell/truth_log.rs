@@ -17,28 +17,8 @@
 use nalgebra::{Rotation3, UnitQuaternion};
 use sitl::StepOutput;
 
-/// Every column, `time_us` first.
-pub const TRUTH_COLUMNS: [&str; 19] = [
-    "time_us",
-    "x_m",
-    "y_m",
-    "z_m",
-    "vx_mps",
-    "vy_mps",
-    "vz_mps",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "wx_radps",
-    "wy_radps",
-    "wz_radps",
-    "f1_n",
-    "f2_n",
-    "f3_n",
-    "f4_n",
-    "on_ground",
-];
+/// The columns, shared with the autopilot that reads the file back.
+pub use simlink::csvlog::TRUTH_COLUMNS;
 
 /// Number of value columns after `time_us`.
 pub const VALUES: usize = TRUTH_COLUMNS.len() - 1;
