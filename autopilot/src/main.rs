@@ -5,6 +5,23 @@
 //! two processes), `repro` (Tables 4 and 5 in one process), `fly-inprocess`,
 //! `margins`, `rgtc-sweep`, `config --print`.
 
+/// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of
+/// panicking: output is best-effort, the exit code still tells the result.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` with the same policy as [`out!`].
+macro_rules! out_part {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
 mod shell;
 
 use autopilot::analysis::margins::{margins, Margins};
@@ -264,13 +281,13 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 }
             }
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
                 );
             } else {
-                print!("{}", repro::format_tables(&rows));
-                println!(
+                out_part!("{}", repro::format_tables(&rows));
+                out!(
                     "control {} Hz, gyro {} Hz, motion capture {} Hz, physics {} Hz, seed {}; {} rows in {:.2} s wall",
                     cfg.autopilot.control_rate_hz,
                     cfg.sim.sensors.imu_rate_hz,
@@ -303,12 +320,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             let wall = started.elapsed().as_secs_f64();
             let out = autopilot::flight::FlyOutput::new(report, wall);
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
                 );
             } else {
-                print!("{}", out.to_text());
+                out_part!("{}", out.to_text());
             }
             Ok(if out.report.completed {
                 ExitCode::SUCCESS
@@ -374,28 +391,29 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 "peak_rss_kb": {"autopilot": peaks.0, "sitl": peaks.1},
             });
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
                 );
             } else {
-                println!(
+                out!(
                     "{} (two processes, lockstep, Unix socket, --speed max), {} runs",
-                    file.name, runs
+                    file.name,
+                    runs
                 );
-                println!("  real-time factor: median {two:.0}x  runs {rtf:.0?}");
-                println!(
+                out!("  real-time factor: median {two:.0}x  runs {rtf:.0?}");
+                out!(
                     "  in-process real-time factor: median {one:.0}x (ratio {:.1})",
                     one / two
                 );
-                println!(
+                out!(
                     "  loopback round trip (busy-polled as the link is): unix {:.1} µs, tcp {:.1} µs; blocking unix {:.1} µs",
                     rtt_unix * 1e6,
                     rtt_tcp * 1e6,
                     rtt_blocking * 1e6
                 );
-                println!("  bound: 1 / ({exchanges} exchanges/s × {:.1} µs) = {bound:.0}x; achieved {:.0} % of it", rtt_unix * 1e6, 100.0 * two / bound);
-                println!("  peak RSS: autopilot {} kB, sitl {} kB", peaks.0, peaks.1);
+                out!("  bound: 1 / ({exchanges} exchanges/s × {:.1} µs) = {bound:.0}x; achieved {:.0} % of it", rtt_unix * 1e6, 100.0 * two / bound);
+                out!("  peak RSS: autopilot {} kB, sitl {} kB", peaks.0, peaks.1);
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -422,14 +440,14 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     .iter()
                     .map(|(n, m)| serde_json::json!({"loop": n, "margins": m}))
                     .collect();
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
                 );
             } else {
-                println!("loop  rate_Hz delay  crossover_rad/s  PM_deg  GM_dB  delay_margin_ms  min|1+L|  rho   stable");
+                out!("loop  rate_Hz delay  crossover_rad/s  PM_deg  GM_dB  delay_margin_ms  min|1+L|  rho   stable");
                 for (n, m) in &all {
-                    println!(
+                    out!(
                         "{n:<5} {:>7} {:>5} {:>16.2} {:>7.1} {:>6.1} {:>16.2} {:>9.3} {:>5.3} {}",
                         m.rate_hz,
                         m.delay_samples,
@@ -442,7 +460,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                         if m.spectral_radius < 1.0 { "yes" } else { "NO" }
                     );
                 }
-                println!("(loop model: compensator (25) + ZOH + 37.5 rad/s actuator + double integrator; outer loops assume an ideal inner loop)");
+                out!("(loop model: compensator (25) + ZOH + 37.5 rad/s actuator + double integrator; outer loops assume an ideal inner loop)");
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -462,7 +480,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     let row = repro::run(&c, &sc).map_err(|e| e.to_string())?;
                     rows.push(serde_json::json!({"delta_x_n": dx, "delta_r_nm": dr, "mean_m": row.mean_m, "diverged": row.diverged}));
                     if !json {
-                        println!(
+                        out!(
                             "delta_x = {dx:>4} N  delta_R = {dr:>4} N·m  mean e = ({:+.4}, {:+.4}, {:+.4}) m{}",
                             row.mean_m[0],
                             row.mean_m[1],
@@ -473,7 +491,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 }
             }
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
                 );
@@ -482,9 +500,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         }
         Cmd::Config { print } => {
             if print {
-                print!("{}", cfg.to_toml());
+                out_part!("{}", cfg.to_toml());
             } else {
-                println!("configuration is valid; use --print to show it");
+                out!("configuration is valid; use --print to show it");
             }
             Ok(ExitCode::SUCCESS)
         }

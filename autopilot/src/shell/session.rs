@@ -279,12 +279,12 @@ impl Session<'_> {
                 obj.insert("peak_rss_kb".into(), serde_json::json!({"autopilot": run.autopilot_peak_kb, "sitl": run.sitl_peak_kb}));
             }
             match serde_json::to_string_pretty(&v) {
-                Ok(s) => println!("{s}"),
+                Ok(s) => out!("{s}"),
                 Err(e) => return Err(ShellError::Setup(e.to_string())),
             }
         } else {
-            print!("{}", run.output.to_text());
-            println!("logs: {}", run.log_dir.display());
+            out_part!("{}", run.output.to_text());
+            out!("logs: {}", run.log_dir.display());
         }
         Ok(if completed {
             ExitCode::SUCCESS
