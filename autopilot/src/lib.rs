@@ -7,5 +7,6 @@ pub mod config;
 pub mod control;
 pub mod estimator;
 pub mod flight;
+pub mod params;
 pub mod pilot;
 pub mod sim;
