@@ -7,6 +7,7 @@ pub mod config;
 pub mod control;
 pub mod estimator;
 pub mod flight;
+pub mod modes;
 pub mod params;
 pub mod pilot;
 pub mod sim;

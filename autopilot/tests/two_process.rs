@@ -354,6 +354,9 @@ fn a_ground_station_hears_a_quadrotor_heartbeat() {
     assert!(n >= 12 && buf[0] == 0xFD, "not MAVLink 2: {:?}", &buf[..n]);
     assert_eq!(&buf[7..10], &[0, 0, 0], "not a HEARTBEAT");
     assert_eq!(buf[5], 3, "system id is 1 + instance");
+    // Payload bytes 0..4: custom_mode, PX4 POSCTL (3 << 16) on the floor in serve mode.
+    let custom = u32::from_le_bytes([buf[10], buf[11], buf[12], buf[13]]);
+    assert_eq!(custom, autopilot::modes::FlightMode::Posctl.custom_mode());
     // Payload byte 4 is the MAV_TYPE: 2 = quadrotor.
     assert_eq!(buf[10 + 4], 2, "MAV_TYPE_QUADROTOR");
 }

@@ -1,6 +1,7 @@
 //! The ground-station side of this stage: a HEARTBEAT once per second of
 //! simulation time to each configured UDP peer (QGroundControl listens on 14550).
 
+use autopilot::modes::FlightMode;
 use mavlink::dialects::common::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
 };
@@ -40,18 +41,18 @@ impl Gcs {
     }
 
     /// Sends a heartbeat when one is due at `t_us`.
-    pub fn tick(&mut self, t_us: u64, armed: bool, active: bool) {
+    pub fn tick(&mut self, t_us: u64, mode: FlightMode, armed: bool, active: bool) {
         if t_us < self.next_us {
             return;
         }
         self.next_us = t_us + 1_000_000;
         let Some(sock) = &self.socket else { return };
-        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        let mut base = MavModeFlag::from_bits_truncate(mode.base_mode_bits());
         if armed {
             base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
         }
         let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
+            custom_mode: mode.custom_mode(),
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
             base_mode: base,

@@ -29,6 +29,8 @@ pub struct DriverCommand {
     pub hold_integrators: bool,
     /// Phase code for the log (see docs/logs.md).
     pub phase: f64,
+    /// The mode the vehicle reports (HEARTBEAT custom_mode).
+    pub mode: autopilot::modes::FlightMode,
     pub done: bool,
 }
 
@@ -196,7 +198,7 @@ pub fn run(
             pilot.healthy(t_us),
         )?;
         driver.after_tick(t_us, &cmd, &out);
-        gcs.tick(t_us, cmd.armed, cmd.armed);
+        gcs.tick(t_us, cmd.mode, cmd.armed, cmd.armed);
         stats.ticks += 1;
         stats.last_t_us = t_us;
     }

@@ -10,6 +10,7 @@ use super::{ShellError, Speed};
 use autopilot::config::Config;
 use autopilot::control::VehicleState;
 use autopilot::flight::{phase_code, Flight, FlyOutput, Recorder};
+use autopilot::modes::FlightMode;
 use autopilot::pilot::{Pilot, PilotOutput};
 use mission::{FlatOutput, MissionFile, Phase};
 use qball::Vec3;
@@ -53,6 +54,7 @@ impl Driver for Hold {
             armed: false,
             hold_integrators: true,
             phase: 0.0,
+            mode: FlightMode::Posctl,
             done: false,
         }
     }
@@ -85,6 +87,11 @@ impl Driver for MissionDriver {
             armed: c.motors_on,
             hold_integrators: c.hold_integrators,
             phase: phase_code(c.phase),
+            // Appendix B phases 1-2 are the mission; phase 3 is the landing.
+            mode: match c.phase {
+                Phase::Land | Phase::Done => FlightMode::Land,
+                _ => FlightMode::Mission,
+            },
             done: c.done || timed_out,
         }
     }
