@@ -89,24 +89,13 @@ impl LarsConfig {
                 ));
             }
         }
-        if !(self.tilt_max_deg > 0.0 && self.tilt_max_deg < 80.0) {
-            return Err(format!(
-                "lars.tilt_max_deg: must be in (0, 80) (got {})",
-                self.tilt_max_deg
-            ));
-        }
         if !(self.accel_min_frac >= 0.0 && self.accel_min_frac < 1.0) {
             return Err(format!(
                 "lars.accel_min_frac: must be in [0, 1) (got {})",
                 self.accel_min_frac
             ));
         }
-        if !(self.thrust_max_frac > 0.25 && self.thrust_max_frac <= 1.0) {
-            return Err(format!(
-                "lars.thrust_max_frac: must be in (0.25, 1] (got {})",
-                self.thrust_max_frac
-            ));
-        }
+        super::check_limits("lars", self.tilt_max_deg, self.thrust_max_frac)?;
         Ok(())
     }
 }

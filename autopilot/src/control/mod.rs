@@ -138,6 +138,25 @@ pub(crate) fn check_inputs(
     Ok(())
 }
 
+/// Checks the two limits LARS and RGTC share; the error names `prefix.key`.
+pub(crate) fn check_limits(
+    prefix: &str,
+    tilt_max_deg: f64,
+    thrust_max_frac: f64,
+) -> Result<(), String> {
+    if !(tilt_max_deg > 0.0 && tilt_max_deg < 80.0) {
+        return Err(format!(
+            "{prefix}.tilt_max_deg: must be in (0, 80) (got {tilt_max_deg})"
+        ));
+    }
+    if !(thrust_max_frac > 0.25 && thrust_max_frac <= 1.0) {
+        return Err(format!(
+            "{prefix}.thrust_max_frac: must be in (0.25, 1] (got {thrust_max_frac})"
+        ));
+    }
+    Ok(())
+}
+
 /// Wraps an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;

@@ -103,18 +103,7 @@ impl RgtcConfig {
                 return Err(format!("rgtc.{k}: must be finite and >= 0 (got {v})"));
             }
         }
-        if !(self.tilt_max_deg > 0.0 && self.tilt_max_deg < 80.0) {
-            return Err(format!(
-                "rgtc.tilt_max_deg: must be in (0, 80) (got {})",
-                self.tilt_max_deg
-            ));
-        }
-        if !(self.thrust_max_frac > 0.25 && self.thrust_max_frac <= 1.0) {
-            return Err(format!(
-                "rgtc.thrust_max_frac: must be in (0.25, 1] (got {})",
-                self.thrust_max_frac
-            ));
-        }
+        super::check_limits("rgtc", self.tilt_max_deg, self.thrust_max_frac)?;
         Ok(())
     }
 }
