@@ -30,14 +30,28 @@ pub enum FlightError {
     Plan(String),
 }
 
-/// Land detector: near the floor, slow vertically, for a dwell time.
+/// Land detector: near the floor, slow vertically, for a dwell time. Shared by
+/// the mission commander here and the ground-station commander.
 #[derive(Debug, Clone, Copy)]
-struct LandDetector {
+pub struct LandDetector {
     ground_z_m: f64,
     since_us: Option<u64>,
 }
 
 impl LandDetector {
+    /// A detector for a floor at world height `ground_z_m`.
+    pub fn new(ground_z_m: f64) -> Self {
+        Self {
+            ground_z_m,
+            since_us: None,
+        }
+    }
+
+    /// Height of the floor, m (world z).
+    pub fn ground_z_m(&self) -> f64 {
+        self.ground_z_m
+    }
+
     /// Within 3 cm of the floor and slower than 0.25 m/s vertically for 0.3 s.
     /// Choices: far outside the motion capture's 1 mm noise and the fused velocity's
     /// ~1 cm/s, far inside a hover 10 cm up.
@@ -45,9 +59,10 @@ impl LandDetector {
     const SPEED_MPS: f64 = 0.25;
     const DWELL_US: u64 = 300_000;
     /// Height above the floor that counts as airborne (integrators enabled), m.
-    const AIRBORNE_M: f64 = 0.05;
+    pub const AIRBORNE_M: f64 = 0.05;
 
-    fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
+    /// True once the vehicle has been on the floor for the dwell time.
+    pub fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
         if pos.z - self.ground_z_m < Self::HEIGHT_M && vel.z.abs() < Self::SPEED_MPS {
             let since = *self.since_us.get_or_insert(t_us);
             t_us - since >= Self::DWELL_US
@@ -94,10 +109,7 @@ impl Flight {
             + 120.0;
         Ok(Self {
             runner,
-            detector: LandDetector {
-                ground_z_m: 0.0,
-                since_us: None,
-            },
+            detector: LandDetector::new(0.0),
             airborne: false,
             last_obs: VehicleObs {
                 pos_m: rest,

@@ -35,6 +35,7 @@ pub fn make_controller(cfg: &AutopilotConfig, kind: ControllerKind) -> Box<dyn C
 /// Estimator, controller and mixer of one vehicle.
 pub struct Pilot {
     estimator: Estimator,
+    estimator_cfg: crate::estimator::EstimatorConfig,
     controller: Box<dyn Controller>,
     mixer: Mixer,
     airframe: Airframe,
@@ -45,10 +46,30 @@ impl Pilot {
     pub fn new(cfg: &AutopilotConfig) -> Self {
         Self {
             estimator: Estimator::new(cfg.estimator),
+            estimator_cfg: cfg.estimator,
             controller: make_controller(cfg, cfg.controller),
             mixer: Mixer::new(cfg.airframe.arm_m, cfg.airframe.yaw_coeff_m),
             airframe: cfg.airframe,
             recovery_ticks: 0,
+        }
+    }
+
+    /// Applies a changed configuration in flight. Same controller kind: gains and
+    /// limits change with the compensator states carried over (bumpless). A new
+    /// kind or airframe builds a fresh controller (its states start at zero), and
+    /// a new estimator configuration a fresh estimator: the shell allows those
+    /// only while disarmed.
+    pub fn apply_config(&mut self, cfg: &AutopilotConfig) {
+        if cfg.airframe != self.airframe || cfg.controller != self.controller.kind() {
+            self.controller = make_controller(cfg, cfg.controller);
+            self.mixer = Mixer::new(cfg.airframe.arm_m, cfg.airframe.yaw_coeff_m);
+            self.airframe = cfg.airframe;
+        } else {
+            self.controller.reconfigure(cfg);
+        }
+        if cfg.estimator != self.estimator_cfg {
+            self.estimator = Estimator::new(cfg.estimator);
+            self.estimator_cfg = cfg.estimator;
         }
     }
 

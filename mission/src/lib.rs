@@ -27,6 +27,7 @@
 
 pub mod file;
 pub mod flat;
+pub mod items;
 pub mod plan;
 pub mod runner;
 pub mod sequence;
@@ -36,6 +37,7 @@ pub mod validate;
 
 pub use file::{shipped_missions, MissionFile, MissionFileError};
 pub use flat::{FlatOutput, Trajectory};
+pub use items::{Item, ItemError};
 pub use plan::{LandSpec, Phase, Plan, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
 pub use runner::{MissionCommand, MissionRunner, VehicleObs};
 pub use sequence::{Leg, Sequence};

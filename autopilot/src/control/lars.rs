@@ -176,6 +176,10 @@ impl Lars {
 }
 
 impl Controller for Lars {
+    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig) {
+        self.set_config(cfg.lars);
+    }
+
     fn kind(&self) -> ControllerKind {
         ControllerKind::Lars
     }

@@ -102,6 +102,11 @@ impl std::fmt::Display for ControllerKind {
 }
 
 /// One interface for both controllers (the Crazyflie pattern: same signature, any controller).
+/// Heading ξ3 = atan2(−r12, r22) of the chart (section III), rad.
+pub fn heading(rot: &Mat3) -> f64 {
+    (-rot[(0, 1)]).atan2(rot[(1, 1)])
+}
+
 pub trait Controller: Send {
     /// Which one this is.
     fn kind(&self) -> ControllerKind;
@@ -116,6 +121,9 @@ pub trait Controller: Send {
     fn on_allocation(&mut self, _alloc: &Allocation) {}
     /// Forget all internal state (integrators, filters).
     fn reset(&mut self);
+    /// Take new gains and limits from `cfg` keeping the internal states, so a
+    /// change in flight is bumpless (a ground station tuning a loop).
+    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig);
 }
 
 pub(crate) fn check_inputs(

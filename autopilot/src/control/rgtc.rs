@@ -149,6 +149,10 @@ impl Rgtc {
 }
 
 impl Controller for Rgtc {
+    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig) {
+        self.set_config(cfg.rgtc);
+    }
+
     fn kind(&self) -> ControllerKind {
         ControllerKind::Rgtc
     }
