@@ -3,6 +3,8 @@
 //! lives beside it in the binary.
 
 pub mod analysis;
+pub mod battery;
+pub mod commander;
 pub mod config;
 pub mod control;
 pub mod estimator;

@@ -1,0 +1,845 @@
+//! The vehicle commander: arming, flight modes as behaviours, the off-board
+//! stream and the uploaded mission, as one pure state machine (PX4's
+//! `commander` + `navigator` in one small struct).
+//!
+//! The shell turns ground-station messages into [`Request`]s (answered with
+//! `Ok` or a [`Refusal`] that becomes a MAV_RESULT and a STATUSTEXT), calls
+//! [`Commander::update`] once per control tick with the estimate, and sends the
+//! [`Event`]s it drains as STATUSTEXT / MISSION_ITEM_REACHED / MISSION_CURRENT.
+//! Every behaviour that moves the vehicle (take-off, land, return, mission,
+//! reposition) is a [`mission::Sequence`] flown by a
+//! [`mission::sequence::SequenceRunner`], so the Appendix B take-off and
+//! landing are the same code whatever started them.
+//!
+//! Choices (docs/mavlink.md, "Modes"):
+//! - After a landing that ends in a disarm (LAND, RTL, MISSION), the mode
+//!   returns to POSCTL so a later arm and take-off work from any ground station.
+//! - Armed on the floor in a hold mode the set-point sits 5 cm below the floor
+//!   with the integrators held: thrust stays below weight (PX4's "armed, idle");
+//!   after `disarm_preflight_s` without a take-off the vehicle disarms itself.
+//! - OFFBOARD loss: hold (LOITER) after `offboard_timeout_s`, land after a
+//!   further `offboard_land_s`.
+
+pub mod offboard;
+
+use crate::control::VehicleState;
+use crate::flight::LandDetector;
+use crate::modes::FlightMode;
+use mission::sequence::{SequenceCommand, SequenceRunner};
+use mission::{FlatOutput, LandSpec, Leg, Phase, Sequence, TakeoffSpec, TransferSpec, VehicleObs};
+pub use offboard::{OffboardStream, OffboardTarget};
+use qball::Vec3;
+
+/// Settings the commander uses (from the parameter table).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommanderConfig {
+    /// Take-off height above home when none is given, m (MIS_TAKEOFF_ALT).
+    pub takeoff_alt_m: f64,
+    /// Off-board set-point loss before holding, s (COM_OF_LOSS_T).
+    pub offboard_timeout_s: f64,
+    /// Holding after an off-board loss this long, then land, s (COM_OF_LAND_T).
+    pub offboard_land_s: f64,
+    /// Armed on the floor this long without taking off: disarm, s
+    /// (COM_DISARM_PRFLT). Choice: 10 s, PX4's default.
+    pub disarm_preflight_s: f64,
+    /// Peak speed of the transfers modes fly (reposition, return), m/s
+    /// (MPC_XY_CRUISE). Choice: 0.5 m/s, the Appendix B transfer default.
+    pub cruise_speed_mps: f64,
+    /// Largest take-off / reposition height above home, m (GF_MAX_VER_DIST).
+    pub max_height_m: f64,
+    /// Largest horizontal distance from home of a commanded point, m
+    /// (GF_MAX_HOR_DIST).
+    pub max_distance_m: f64,
+}
+
+impl Default for CommanderConfig {
+    fn default() -> Self {
+        Self {
+            takeoff_alt_m: 1.0,
+            offboard_timeout_s: 0.5,
+            offboard_land_s: 5.0,
+            disarm_preflight_s: 10.0,
+            cruise_speed_mps: 0.5,
+            max_height_m: 3.0,
+            max_distance_m: 5.0,
+        }
+    }
+}
+
+/// MAV_LANDED_STATE as the commander knows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    OnGround,
+    InAir,
+    Takeoff,
+    Landing,
+}
+
+/// STATUSTEXT severity (MAV_SEVERITY values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    Critical = 2,
+    Warning = 4,
+    Notice = 5,
+    Info = 6,
+}
+
+/// Something ground stations should hear about.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Text(Severity, String),
+    /// MISSION_ITEM_REACHED(seq).
+    ItemReached(u16),
+    /// The current mission item changed (MISSION_CURRENT).
+    MissionCurrent(u16),
+}
+
+/// Why a request was refused; each maps to one MAV_RESULT.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// MAV_RESULT_TEMPORARILY_REJECTED: valid, but not in this state.
+    NotNow(String),
+    /// MAV_RESULT_DENIED: the values are not acceptable.
+    Denied(String),
+}
+
+impl Refusal {
+    pub fn text(&self) -> &str {
+        match self {
+            Refusal::NotNow(s) | Refusal::Denied(s) => s,
+        }
+    }
+}
+
+/// What a ground station can ask for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Request {
+    Arm {
+        force: bool,
+    },
+    Disarm {
+        force: bool,
+    },
+    /// Take off to world height `height_m` (NaN: MIS_TAKEOFF_ALT above home).
+    Takeoff {
+        height_m: f64,
+    },
+    Land,
+    ReturnToLaunch,
+    SetMode(FlightMode),
+    /// Start (or restart) the mission at item `first_item`.
+    MissionStart {
+        first_item: u16,
+    },
+    /// Fly to a point and hold it (NaN components: keep), heading NaN: keep.
+    Reposition {
+        pos_m: [f64; 3],
+        yaw_rad: f64,
+    },
+}
+
+/// An uploaded mission, converted.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MissionPlan {
+    pub sequence: Sequence,
+    /// The item each leg came from.
+    pub leg_items: Vec<u16>,
+    /// Number of items uploaded.
+    pub item_count: u16,
+}
+
+/// What the commander wants at one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct CommanderOutput {
+    pub setpoint: FlatOutput,
+    pub armed: bool,
+    pub hold_integrators: bool,
+    pub mode: FlightMode,
+    pub landed_state: LandedState,
+    /// Phase code for the log: 0-4 as the mission phases, 5 hold, 6 off-board.
+    pub phase_code: f64,
+}
+
+/// What a running sequence is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Purpose {
+    Takeoff,
+    Land,
+    Rtl,
+    Mission,
+    Reposition,
+}
+
+/// The commander; see the module docs.
+pub struct Commander {
+    cfg: CommanderConfig,
+    armed: bool,
+    mode: FlightMode,
+    home_m: Vec3,
+    home_yaw_rad: f64,
+    detector: LandDetector,
+    airborne: bool,
+    landed: bool,
+    last_obs: Option<VehicleObs>,
+    last_yaw_rad: f64,
+    /// The hold set-point of POSCTL / LOITER.
+    hold: FlatOutput,
+    /// The last set-point flown (modes start from it: continuous references).
+    last_sp: FlatOutput,
+    runner: Option<(SequenceRunner, Purpose)>,
+    offboard: OffboardStream,
+    /// When the off-board stream was lost in OFFBOARD (hold started).
+    offboard_lost_us: Option<u64>,
+    mission: MissionPlan,
+    /// Leg of the mission to start from.
+    mission_start_leg: usize,
+    /// Legs inserted before the mission's own (an automatic take-off).
+    mission_leg_offset: usize,
+    mission_current_item: u16,
+    armed_on_ground_since_us: Option<u64>,
+    events: Vec<Event>,
+    t_us: u64,
+}
+
+fn text(sev: Severity, s: impl Into<String>) -> Event {
+    Event::Text(sev, s.into())
+}
+
+impl Commander {
+    /// A disarmed vehicle in POSCTL at `home_m` with heading `home_yaw_rad`.
+    pub fn new(cfg: CommanderConfig, home_m: Vec3, home_yaw_rad: f64) -> Self {
+        let hold = FlatOutput::hold(home_m, home_yaw_rad);
+        Self {
+            cfg,
+            armed: false,
+            mode: FlightMode::Posctl,
+            home_m,
+            home_yaw_rad,
+            detector: LandDetector::new(home_m.z),
+            airborne: false,
+            landed: true,
+            last_obs: None,
+            last_yaw_rad: home_yaw_rad,
+            hold,
+            last_sp: hold,
+            runner: None,
+            offboard: OffboardStream::default(),
+            offboard_lost_us: None,
+            mission: MissionPlan::default(),
+            mission_start_leg: 0,
+            mission_leg_offset: 0,
+            mission_current_item: 0,
+            armed_on_ground_since_us: None,
+            events: Vec::new(),
+            t_us: 0,
+        }
+    }
+
+    pub fn set_config(&mut self, cfg: CommanderConfig) {
+        self.cfg = cfg;
+    }
+
+    pub fn config(&self) -> &CommanderConfig {
+        &self.cfg
+    }
+
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+
+    pub fn home_m(&self) -> Vec3 {
+        self.home_m
+    }
+
+    pub fn home_yaw_rad(&self) -> f64 {
+        self.home_yaw_rad
+    }
+
+    /// The vehicle is on the floor (land detector).
+    pub fn landed(&self) -> bool {
+        self.landed && !self.airborne
+    }
+
+    /// The set-point flown last (POSITION_TARGET_LOCAL_NED).
+    pub fn setpoint(&self) -> &FlatOutput {
+        &self.last_sp
+    }
+
+    pub fn mission(&self) -> &MissionPlan {
+        &self.mission
+    }
+
+    /// The mission item being flown (MISSION_CURRENT.seq).
+    pub fn mission_current_item(&self) -> u16 {
+        self.mission_current_item
+    }
+
+    /// Whether a mission is being flown now.
+    pub fn mission_running(&self) -> bool {
+        matches!(self.runner, Some((_, Purpose::Mission)))
+    }
+
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Replaces the mission (the shell validated it). Refused while it flies.
+    pub fn set_mission(&mut self, plan: MissionPlan) -> Result<(), Refusal> {
+        if self.mission_running() {
+            return Err(Refusal::NotNow(
+                "Mission running: switch to LOITER before changing it".into(),
+            ));
+        }
+        self.mission = plan;
+        self.mission_start_leg = 0;
+        self.set_current_item(self.mission.leg_items.first().copied().unwrap_or(0));
+        Ok(())
+    }
+
+    /// MISSION_SET_CURRENT: the mission continues (or will start) at `item`.
+    pub fn set_mission_current(&mut self, item: u16) -> Result<(), Refusal> {
+        if item >= self.mission.item_count.max(1) {
+            return Err(Refusal::Denied(format!(
+                "Mission item {item} does not exist ({} items)",
+                self.mission.item_count
+            )));
+        }
+        self.mission_start_leg = self.leg_of_item(item);
+        self.set_current_item(item);
+        if self.mission_running() {
+            self.start_mission();
+        }
+        Ok(())
+    }
+
+    fn leg_of_item(&self, item: u16) -> usize {
+        self.mission
+            .leg_items
+            .iter()
+            .position(|&s| s >= item)
+            .unwrap_or(self.mission.leg_items.len())
+    }
+
+    fn set_current_item(&mut self, item: u16) {
+        if item != self.mission_current_item {
+            self.mission_current_item = item;
+            self.events.push(Event::MissionCurrent(item));
+        }
+    }
+
+    /// An off-board set-point arrived.
+    pub fn offboard_setpoint(&mut self, t_us: u64, target: OffboardTarget) {
+        self.offboard.receive(t_us, target);
+    }
+
+    /// Whether an off-board stream good enough to enter OFFBOARD is arriving.
+    pub fn offboard_streaming(&self, t_us: u64) -> bool {
+        self.offboard
+            .is_streaming(t_us, self.cfg.offboard_timeout_s)
+    }
+
+    /// A request from a ground station at `t_us`; `healthy` is the estimator's
+    /// health (arming needs it unless forced).
+    pub fn request(&mut self, t_us: u64, req: Request, healthy: bool) -> Result<(), Refusal> {
+        let r = self.request_inner(t_us, req, healthy);
+        match &r {
+            Ok(()) => {}
+            Err(e) => self.events.push(text(Severity::Warning, e.text())),
+        }
+        r
+    }
+
+    fn request_inner(&mut self, t_us: u64, req: Request, healthy: bool) -> Result<(), Refusal> {
+        match req {
+            Request::Arm { force } => self.arm(t_us, force, healthy),
+            Request::Disarm { force } => {
+                if !self.armed {
+                    return Ok(());
+                }
+                if self.airborne && !force {
+                    return Err(Refusal::NotNow(
+                        "Disarm denied: in flight (land first, or force with 21196)".into(),
+                    ));
+                }
+                self.disarm("Disarmed by command");
+                Ok(())
+            }
+            Request::Takeoff { height_m } => self.takeoff(height_m),
+            Request::Land => self.set_mode(t_us, FlightMode::Land),
+            Request::ReturnToLaunch => self.set_mode(t_us, FlightMode::Rtl),
+            Request::SetMode(m) => self.set_mode(t_us, m),
+            Request::MissionStart { first_item } => {
+                if self.mission.sequence.legs.is_empty() {
+                    return Err(Refusal::NotNow("Mission start denied: no mission".into()));
+                }
+                if first_item >= self.mission.item_count {
+                    return Err(Refusal::Denied(format!(
+                        "Mission start denied: item {first_item} does not exist"
+                    )));
+                }
+                self.mission_start_leg = self.leg_of_item(first_item);
+                self.set_current_item(first_item);
+                self.enter(FlightMode::Mission);
+                if self.armed {
+                    self.start_mission();
+                }
+                Ok(())
+            }
+            Request::Reposition { pos_m, yaw_rad } => self.reposition(pos_m, yaw_rad),
+        }
+    }
+
+    fn arm(&mut self, t_us: u64, force: bool, healthy: bool) -> Result<(), Refusal> {
+        if self.armed {
+            return Ok(());
+        }
+        if !force {
+            if !healthy {
+                return Err(Refusal::NotNow(
+                    "Arming denied: no position estimate (motion capture)".into(),
+                ));
+            }
+            if matches!(self.mode, FlightMode::Land | FlightMode::Rtl) {
+                return Err(Refusal::NotNow(format!(
+                    "Arming denied: not in {} (switch to POSCTL or LOITER)",
+                    self.mode.px4_name()
+                )));
+            }
+            if self.mode == FlightMode::Mission && self.mission.sequence.legs.is_empty() {
+                return Err(Refusal::NotNow("Arming denied: no mission".into()));
+            }
+            if self.mode == FlightMode::Offboard && !self.offboard_streaming(t_us) {
+                return Err(Refusal::NotNow(
+                    "Arming denied: no off-board set-point stream".into(),
+                ));
+            }
+        }
+        self.armed = true;
+        self.armed_on_ground_since_us = Some(t_us);
+        self.events.push(text(Severity::Info, "Armed by command"));
+        let here = self.here();
+        self.hold = FlatOutput::hold(here, self.last_yaw_rad);
+        self.last_sp = self.hold;
+        match self.mode {
+            FlightMode::Mission => self.start_mission(),
+            FlightMode::Takeoff => {
+                self.takeoff(f64::NAN)?;
+            }
+            FlightMode::Offboard => self.offboard.engage(t_us, &self.last_sp),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn disarm(&mut self, why: &str) {
+        self.armed = false;
+        self.runner = None;
+        self.armed_on_ground_since_us = None;
+        self.events.push(text(Severity::Info, why));
+        let here = self.here();
+        self.hold = FlatOutput::hold(here, self.last_yaw_rad);
+        self.last_sp = self.hold;
+    }
+
+    /// Where the vehicle is (the estimate, else the last set-point).
+    fn here(&self) -> Vec3 {
+        self.last_obs.map_or(self.last_sp.pos_m, |o| o.pos_m)
+    }
+
+    fn check_point(&self, p: &Vec3) -> Result<(), Refusal> {
+        let h = p.z - self.home_m.z;
+        if !(0.1..=self.cfg.max_height_m).contains(&h) {
+            return Err(Refusal::Denied(format!(
+                "Height {h:.2} m above home outside [0.1, {:.2}] m (GF_MAX_VER_DIST)",
+                self.cfg.max_height_m
+            )));
+        }
+        let d = (p.xy() - self.home_m.xy()).norm();
+        if d > self.cfg.max_distance_m {
+            return Err(Refusal::Denied(format!(
+                "Point {d:.2} m from home beyond {:.2} m (GF_MAX_HOR_DIST)",
+                self.cfg.max_distance_m
+            )));
+        }
+        Ok(())
+    }
+
+    fn transfer(&self) -> TransferSpec {
+        TransferSpec {
+            max_speed_mps: self.cfg.cruise_speed_mps,
+            ..TransferSpec::default()
+        }
+    }
+
+    fn takeoff(&mut self, height_m: f64) -> Result<(), Refusal> {
+        if !self.armed {
+            return Err(Refusal::NotNow(
+                "Takeoff denied: disarmed (arm first)".into(),
+            ));
+        }
+        let h = if height_m.is_finite() {
+            height_m
+        } else {
+            self.home_m.z + self.cfg.takeoff_alt_m
+        };
+        let here = self.here();
+        self.check_point(&Vec3::new(here.x, here.y, h))?;
+        let spec = TakeoffSpec {
+            height_m: h,
+            // A commanded take-off ends at the hover point: no Appendix B dwell.
+            hover_s: 0.0,
+            ..TakeoffSpec::default()
+        };
+        if h <= here.z {
+            return Err(Refusal::Denied(format!(
+                "Takeoff denied: {:.2} m is not above the vehicle ({:.2} m)",
+                h - self.home_m.z,
+                here.z - self.home_m.z
+            )));
+        }
+        self.start_sequence(vec![Leg::Takeoff(spec)], Purpose::Takeoff)?;
+        self.mode = FlightMode::Takeoff;
+        self.events.push(text(
+            Severity::Info,
+            format!("Takeoff to {:.2} m", h - self.home_m.z),
+        ));
+        Ok(())
+    }
+
+    fn reposition(&mut self, pos_m: [f64; 3], yaw_rad: f64) -> Result<(), Refusal> {
+        if !self.armed || self.landed() {
+            return Err(Refusal::NotNow(
+                "Reposition denied: not flying (take off first)".into(),
+            ));
+        }
+        let cur = self.last_sp.pos_m;
+        let target = Vec3::new(
+            if pos_m[0].is_finite() {
+                pos_m[0]
+            } else {
+                cur.x
+            },
+            if pos_m[1].is_finite() {
+                pos_m[1]
+            } else {
+                cur.y
+            },
+            if pos_m[2].is_finite() {
+                pos_m[2]
+            } else {
+                cur.z
+            },
+        );
+        self.check_point(&target)?;
+        let leg = Leg::Goto {
+            pos_m: target.into(),
+            yaw_rad,
+            hold_s: f64::INFINITY,
+            acceptance_m: 0.1,
+            transfer: self.transfer(),
+        };
+        self.start_sequence(vec![leg], Purpose::Reposition)?;
+        self.mode = FlightMode::Loiter;
+        Ok(())
+    }
+
+    fn start_sequence(&mut self, legs: Vec<Leg>, purpose: Purpose) -> Result<(), Refusal> {
+        let t_s = self.t_us as f64 * 1e-6;
+        let start = FlatOutput::hold(self.last_sp.pos_m, self.last_sp.yaw_rad);
+        match SequenceRunner::new(Sequence { legs }, start, t_s) {
+            Ok(r) => {
+                self.runner = Some((r, purpose));
+                Ok(())
+            }
+            Err(e) => Err(Refusal::Denied(format!("Cannot fly that: {e}"))),
+        }
+    }
+
+    fn start_mission(&mut self) {
+        let mut legs: Vec<Leg> = self
+            .mission
+            .sequence
+            .legs
+            .get(self.mission_start_leg..)
+            .map(|l| l.to_vec())
+            .unwrap_or_default();
+        if legs.is_empty() {
+            self.events
+                .push(text(Severity::Warning, "Mission has no legs left: holding"));
+            self.enter(FlightMode::Loiter);
+            return;
+        }
+        // On the floor a mission that does not begin with a take-off gets one
+        // (PX4 does the same) to MIS_TAKEOFF_ALT.
+        if self.landed() && !matches!(legs.first(), Some(Leg::Takeoff(_))) {
+            legs.insert(
+                0,
+                Leg::Takeoff(TakeoffSpec {
+                    height_m: self.home_m.z + self.cfg.takeoff_alt_m,
+                    hover_s: 0.0,
+                    ..TakeoffSpec::default()
+                }),
+            );
+            self.mission_leg_offset = 1;
+        } else {
+            self.mission_leg_offset = 0;
+        }
+        match self.start_sequence(legs, Purpose::Mission) {
+            Ok(()) => {
+                self.mode = FlightMode::Mission;
+                self.events.push(text(Severity::Info, "Mission started"));
+            }
+            Err(e) => {
+                self.events.push(text(Severity::Critical, e.text()));
+                self.enter(FlightMode::Loiter);
+            }
+        }
+    }
+
+    /// Switch to a hold mode at the current set-point (no refusal possible).
+    fn enter(&mut self, mode: FlightMode) {
+        self.mode = mode;
+        if matches!(mode, FlightMode::Posctl | FlightMode::Loiter) {
+            self.runner = None;
+            self.hold = FlatOutput::hold(self.last_sp.pos_m, self.last_sp.yaw_rad);
+        }
+    }
+
+    fn set_mode(&mut self, t_us: u64, mode: FlightMode) -> Result<(), Refusal> {
+        match mode {
+            FlightMode::Posctl | FlightMode::Loiter => {
+                self.enter(mode);
+                Ok(())
+            }
+            FlightMode::Offboard => {
+                if !self.offboard_streaming(t_us) {
+                    return Err(Refusal::NotNow(
+                        "OFFBOARD denied: no set-point stream (send SET_POSITION_TARGET_LOCAL_NED at 2 Hz or more first)".into(),
+                    ));
+                }
+                self.runner = None;
+                self.offboard_lost_us = None;
+                self.offboard.engage(t_us, &self.last_sp);
+                self.mode = FlightMode::Offboard;
+                Ok(())
+            }
+            FlightMode::Takeoff => self.takeoff(f64::NAN),
+            FlightMode::Mission => {
+                if self.mission.sequence.legs.is_empty() {
+                    return Err(Refusal::NotNow(
+                        "MISSION denied: no mission uploaded".into(),
+                    ));
+                }
+                if self.mode == FlightMode::Mission && self.mission_running() {
+                    return Ok(());
+                }
+                self.mode = FlightMode::Mission;
+                if self.armed {
+                    self.start_mission();
+                }
+                Ok(())
+            }
+            FlightMode::Land => {
+                if self.armed && !self.landed() {
+                    let leg = Leg::Land {
+                        spec: LandSpec::default(),
+                        point_xy_m: None,
+                        transfer: self.transfer(),
+                    };
+                    self.start_sequence(vec![leg], Purpose::Land)?;
+                    self.events.push(text(Severity::Info, "Landing"));
+                } else if self.armed {
+                    self.disarm("Landed: disarmed");
+                }
+                self.mode = FlightMode::Land;
+                Ok(())
+            }
+            FlightMode::Rtl => {
+                if self.armed && !self.landed() {
+                    let leg = Leg::Land {
+                        spec: LandSpec::default(),
+                        point_xy_m: Some([self.home_m.x, self.home_m.y]),
+                        transfer: self.transfer(),
+                    };
+                    self.start_sequence(vec![leg], Purpose::Rtl)?;
+                    self.events
+                        .push(text(Severity::Info, "Returning to launch"));
+                } else if self.armed {
+                    self.disarm("Landed: disarmed");
+                }
+                self.mode = FlightMode::Rtl;
+                Ok(())
+            }
+        }
+    }
+
+    /// One control tick.
+    pub fn update(&mut self, t_us: u64, est: Option<&VehicleState>) -> CommanderOutput {
+        self.t_us = t_us;
+        if let Some(e) = est {
+            let landed = self.detector.update(t_us, &e.pos_m, &e.vel_mps);
+            if e.pos_m.z - self.detector.ground_z_m() > LandDetector::AIRBORNE_M {
+                self.airborne = true;
+            } else if landed {
+                self.airborne = false;
+            }
+            self.landed = landed;
+            self.last_obs = Some(VehicleObs {
+                pos_m: e.pos_m,
+                vel_mps: e.vel_mps,
+                landed,
+            });
+            self.last_yaw_rad = crate::control::heading(&e.rot);
+        }
+        if !self.armed {
+            let here = self.here();
+            self.last_sp = FlatOutput::hold(here, self.last_yaw_rad);
+            return self.output(false, true, 4.0);
+        }
+        self.preflight_disarm(t_us);
+        if !self.armed {
+            return self.output(false, true, 4.0);
+        }
+        if self.mode == FlightMode::Offboard {
+            self.offboard_tick(t_us);
+        }
+        let mut phase_code = 5.0;
+        if let Some((runner, purpose)) = self.runner.as_mut() {
+            let purpose = *purpose;
+            let obs = self.last_obs.unwrap_or(VehicleObs {
+                pos_m: self.last_sp.pos_m,
+                vel_mps: Vec3::zeros(),
+                landed: false,
+            });
+            let c = runner.update(t_us as f64 * 1e-6, &obs);
+            self.last_sp = c.setpoint;
+            phase_code = crate::flight::phase_code(c.phase);
+            self.after_sequence(purpose, &c);
+        } else if self.mode == FlightMode::Offboard {
+            self.last_sp = self.offboard.reference(t_us);
+            phase_code = 6.0;
+        } else {
+            self.last_sp = self.hold;
+            // Armed, idle on the floor: press down lightly (module docs).
+            if self.landed() {
+                self.last_sp.pos_m.z = self.detector.ground_z_m() - 0.05;
+            }
+        }
+        if !self.armed {
+            return self.output(false, true, 4.0);
+        }
+        let hold_integrators = !self.airborne;
+        self.output(true, hold_integrators, phase_code)
+    }
+
+    fn preflight_disarm(&mut self, t_us: u64) {
+        let climbing = matches!(
+            self.runner,
+            Some((_, Purpose::Takeoff)) | Some((_, Purpose::Mission))
+        ) || self.mode == FlightMode::Offboard && self.offboard_lost_us.is_none();
+        if self.airborne || climbing {
+            self.armed_on_ground_since_us = None;
+            return;
+        }
+        let since = *self.armed_on_ground_since_us.get_or_insert(t_us);
+        if (t_us.saturating_sub(since) as f64) * 1e-6 > self.cfg.disarm_preflight_s {
+            self.disarm("Disarmed: no take-off (COM_DISARM_PRFLT)");
+        }
+    }
+
+    fn offboard_tick(&mut self, t_us: u64) {
+        if self.offboard.age_s(t_us) > self.cfg.offboard_timeout_s {
+            self.offboard_lost_us = Some(t_us);
+            self.events.push(text(
+                Severity::Critical,
+                "Offboard set-points lost: holding position",
+            ));
+            self.enter(FlightMode::Loiter);
+        }
+    }
+
+    fn after_sequence(&mut self, purpose: Purpose, c: &SequenceCommand) {
+        if purpose == Purpose::Mission {
+            let off = self.mission_leg_offset;
+            let item_of = |leg: usize| -> Option<u16> {
+                leg.checked_sub(off)
+                    .map(|l| l + self.mission_start_leg)
+                    .and_then(|l| self.mission.leg_items.get(l).copied())
+            };
+            if let Some(done) = c.reached {
+                if let Some(item) = item_of(done) {
+                    self.events.push(Event::ItemReached(item));
+                }
+            }
+            if let Some(item) = item_of(c.leg) {
+                self.set_current_item(item);
+            }
+        }
+        if !c.motors_on {
+            let what = match purpose {
+                Purpose::Mission => "Mission complete: landed, disarmed",
+                _ => "Landed: disarmed",
+            };
+            self.disarm(what);
+            self.mode = FlightMode::Posctl;
+            return;
+        }
+        if c.finished {
+            match purpose {
+                Purpose::Takeoff => {
+                    self.events
+                        .push(text(Severity::Info, "Takeoff complete: holding (LOITER)"));
+                    self.enter(FlightMode::Loiter);
+                }
+                Purpose::Mission => {
+                    self.events
+                        .push(text(Severity::Info, "Mission complete: holding (LOITER)"));
+                    self.enter(FlightMode::Loiter);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn output(&mut self, armed: bool, hold_integrators: bool, phase_code: f64) -> CommanderOutput {
+        // The off-board hold becomes a landing after COM_OF_LAND_T.
+        if let Some(lost) = self.offboard_lost_us {
+            if self.mode != FlightMode::Loiter || !self.armed {
+                self.offboard_lost_us = None;
+            } else if (self.t_us.saturating_sub(lost) as f64) * 1e-6 > self.cfg.offboard_land_s {
+                self.offboard_lost_us = None;
+                self.events.push(text(
+                    Severity::Critical,
+                    "Offboard set-points still lost: landing",
+                ));
+                let _ = self.set_mode(self.t_us, FlightMode::Land);
+            }
+        }
+        let landed_state = if !armed || self.landed() && self.runner.is_none() {
+            LandedState::OnGround
+        } else {
+            match &self.runner {
+                Some((r, _)) if r.phase() == Phase::Takeoff => LandedState::Takeoff,
+                Some((r, _)) if r.phase() == Phase::Land => LandedState::Landing,
+                _ if self.landed() => LandedState::OnGround,
+                _ => LandedState::InAir,
+            }
+        };
+        CommanderOutput {
+            setpoint: self.last_sp,
+            armed,
+            hold_integrators,
+            mode: self.mode,
+            landed_state,
+            phase_code,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,332 @@
+//! Commander behaviours against an ideal vehicle that is wherever its set-point
+//! says (clamped to the floor): the mode logic, not the control, is under test.
+
+use super::*;
+use crate::control::VehicleState;
+use mission::{LandSpec, Leg, Sequence, TakeoffSpec, TransferSpec};
+
+const DT_US: u64 = 2000;
+
+struct Sim {
+    c: Commander,
+    t_us: u64,
+    est: VehicleState,
+    out: Option<CommanderOutput>,
+    events: Vec<Event>,
+}
+
+impl Sim {
+    fn new() -> Self {
+        Self {
+            c: Commander::new(CommanderConfig::default(), Vec3::zeros(), 0.0),
+            t_us: 0,
+            est: VehicleState::at_rest(Vec3::zeros()),
+            out: None,
+            events: Vec::new(),
+        }
+    }
+
+    fn step(&mut self) -> CommanderOutput {
+        self.t_us += DT_US;
+        let out = self.c.update(self.t_us, Some(&self.est));
+        if out.armed {
+            let mut p = out.setpoint.pos_m;
+            p.z = p.z.max(0.0);
+            self.est.pos_m = p;
+            self.est.vel_mps = if p.z > 0.0 {
+                out.setpoint.vel_mps
+            } else {
+                Vec3::zeros()
+            };
+        } else {
+            // Motors off: it falls to the floor.
+            self.est.pos_m.z = 0.0;
+            self.est.vel_mps = Vec3::zeros();
+        }
+        self.events.extend(self.c.take_events());
+        self.out = Some(out);
+        out
+    }
+
+    fn run_s(&mut self, s: f64) -> CommanderOutput {
+        let n = (s * 1e6 / DT_US as f64) as u64;
+        let mut o = self.step();
+        for _ in 1..n {
+            o = self.step();
+        }
+        o
+    }
+
+    fn req(&mut self, r: Request) -> Result<(), Refusal> {
+        self.c.request(self.t_us, r, true)
+    }
+
+    fn texts(&self) -> Vec<String> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Text(_, s) => Some(s.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+#[test]
+fn arming_needs_an_estimate_unless_forced() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    let r = s.c.request(s.t_us, Request::Arm { force: false }, false);
+    assert!(matches!(r, Err(Refusal::NotNow(_))), "{r:?}");
+    assert!(!s.c.armed());
+    assert!(s
+        .c
+        .take_events()
+        .iter()
+        .any(|e| matches!(e, Event::Text(Severity::Warning, t) if t.contains("Arming denied"))));
+    assert_eq!(
+        s.c.request(s.t_us, Request::Arm { force: true }, false),
+        Ok(())
+    );
+    assert!(s.c.armed());
+}
+
+#[test]
+fn takeoff_while_disarmed_is_refused() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    let r = s.req(Request::Takeoff { height_m: 1.0 });
+    assert!(
+        matches!(r, Err(Refusal::NotNow(ref t)) if t.contains("disarmed")),
+        "{r:?}"
+    );
+    assert_eq!(s.c.mode(), FlightMode::Posctl);
+    let r = s.req(Request::SetMode(FlightMode::Takeoff));
+    assert!(matches!(r, Err(Refusal::NotNow(_))));
+}
+
+#[test]
+fn takeoff_hover_land_disarm() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.req(Request::Arm { force: false }).unwrap();
+    assert_eq!(s.run_s(0.5).landed_state, LandedState::OnGround);
+    s.req(Request::Takeoff { height_m: f64::NAN }).unwrap();
+    assert_eq!(s.c.mode(), FlightMode::Takeoff);
+    let o = s.run_s(1.0);
+    assert_eq!(o.landed_state, LandedState::Takeoff);
+    let o = s.run_s(10.0);
+    assert_eq!(s.c.mode(), FlightMode::Loiter, "take-off ends in LOITER");
+    assert!(
+        (o.setpoint.pos_m.z - 1.0).abs() < 1e-9,
+        "MIS_TAKEOFF_ALT 1 m"
+    );
+    assert_eq!(o.landed_state, LandedState::InAir);
+    assert!(!o.hold_integrators);
+    // Disarm in flight needs the force flag.
+    let r = s.req(Request::Disarm { force: false });
+    assert!(matches!(r, Err(Refusal::NotNow(_))));
+    assert!(s.c.armed());
+    s.req(Request::Land).unwrap();
+    assert_eq!(s.c.mode(), FlightMode::Land);
+    let o = s.run_s(3.0);
+    assert_eq!(o.landed_state, LandedState::Landing);
+    let o = s.run_s(20.0);
+    assert!(!o.armed, "landed and disarmed");
+    assert_eq!(
+        s.c.mode(),
+        FlightMode::Posctl,
+        "mode back to POSCTL after landing"
+    );
+    assert!(s.est.pos_m.z.abs() < 1e-9);
+    assert!(s.texts().iter().any(|t| t.contains("Landed")));
+}
+
+#[test]
+fn takeoff_height_is_checked() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.req(Request::Arm { force: false }).unwrap();
+    for h in [-1.0, 0.05, 100.0] {
+        let r = s.req(Request::Takeoff { height_m: h });
+        assert!(matches!(r, Err(Refusal::Denied(_))), "{h}: {r:?}");
+    }
+    assert_eq!(s.c.mode(), FlightMode::Posctl);
+}
+
+#[test]
+fn armed_idle_on_the_floor_disarms_itself() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.req(Request::Arm { force: false }).unwrap();
+    let o = s.run_s(5.0);
+    assert!(o.armed && o.hold_integrators);
+    assert!(o.setpoint.pos_m.z < 0.0, "presses on the floor");
+    let o = s.run_s(6.0);
+    assert!(!o.armed, "COM_DISARM_PRFLT 10 s");
+}
+
+fn fly_to_hover(s: &mut Sim) {
+    s.run_s(0.1);
+    s.req(Request::Arm { force: false }).unwrap();
+    s.req(Request::Takeoff { height_m: 1.0 }).unwrap();
+    s.run_s(12.0);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+}
+
+fn offboard_target(x: f64) -> OffboardTarget {
+    OffboardTarget {
+        pos_m: [x, 0.0, 1.0],
+        ..OffboardTarget::EMPTY
+    }
+}
+
+#[test]
+fn offboard_needs_a_stream_then_fails_safe() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    let r = s.req(Request::SetMode(FlightMode::Offboard));
+    assert!(
+        matches!(r, Err(Refusal::NotNow(ref t)) if t.contains("stream")),
+        "{r:?}"
+    );
+    // 10 Hz stream for 1 s, then switch.
+    for _ in 0..10 {
+        s.c.offboard_setpoint(s.t_us, offboard_target(0.5));
+        s.run_s(0.1);
+    }
+    s.req(Request::SetMode(FlightMode::Offboard)).unwrap();
+    for _ in 0..20 {
+        s.c.offboard_setpoint(s.t_us, offboard_target(0.5));
+        s.run_s(0.1);
+    }
+    assert_eq!(s.c.mode(), FlightMode::Offboard);
+    assert!((s.est.pos_m.x - 0.5).abs() < 1e-9);
+    // Stream stops (the last set-point is 0.1 s old): hold once it is 0.5 s
+    // old, land 5 s later.
+    s.run_s(0.35);
+    assert_eq!(s.c.mode(), FlightMode::Offboard);
+    s.run_s(0.1);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    s.run_s(4.8);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    s.run_s(0.3);
+    assert_eq!(s.c.mode(), FlightMode::Land);
+    let o = s.run_s(20.0);
+    assert!(!o.armed);
+    let t = s.texts();
+    assert!(t.iter().any(|x| x.contains("lost: holding")));
+    assert!(t.iter().any(|x| x.contains("landing")));
+}
+
+fn mission_plan() -> MissionPlan {
+    let tr = TransferSpec::default();
+    let goto = |x: f64| Leg::Goto {
+        pos_m: [x, 0.0, 1.0],
+        yaw_rad: f64::NAN,
+        hold_s: 0.5,
+        acceptance_m: 0.1,
+        transfer: tr,
+    };
+    MissionPlan {
+        sequence: Sequence {
+            legs: vec![
+                Leg::Takeoff(TakeoffSpec {
+                    height_m: 1.0,
+                    ..TakeoffSpec::default()
+                }),
+                goto(0.5),
+                goto(-0.5),
+                Leg::Land {
+                    spec: LandSpec::default(),
+                    point_xy_m: None,
+                    transfer: tr,
+                },
+            ],
+        },
+        leg_items: vec![0, 1, 2, 3],
+        item_count: 4,
+    }
+}
+
+#[test]
+fn mission_without_upload_is_refused() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    let r = s.req(Request::SetMode(FlightMode::Mission));
+    assert!(
+        matches!(r, Err(Refusal::NotNow(ref t)) if t.contains("no mission")),
+        "{r:?}"
+    );
+    let r = s.req(Request::MissionStart { first_item: 0 });
+    assert!(matches!(r, Err(Refusal::NotNow(_))));
+}
+
+#[test]
+fn mission_flies_every_item_and_lands() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.c.set_mission(mission_plan()).unwrap();
+    s.req(Request::SetMode(FlightMode::Mission)).unwrap();
+    s.req(Request::Arm { force: false }).unwrap();
+    assert!(s.c.mission_running());
+    let o = s.run_s(60.0);
+    assert!(!o.armed, "landed and disarmed");
+    let reached: Vec<u16> = s
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::ItemReached(i) => Some(*i),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reached, vec![0, 1, 2, 3]);
+    assert!(
+        (s.est.pos_m.x + 0.5).abs() < 0.05,
+        "landed near the last point"
+    );
+    assert!(s.texts().iter().any(|t| t.contains("Mission complete")));
+}
+
+#[test]
+fn mission_cannot_change_while_flying() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.c.set_mission(mission_plan()).unwrap();
+    s.req(Request::SetMode(FlightMode::Mission)).unwrap();
+    s.req(Request::Arm { force: false }).unwrap();
+    s.run_s(2.0);
+    assert!(matches!(
+        s.c.set_mission(MissionPlan::default()),
+        Err(Refusal::NotNow(_))
+    ));
+    assert_eq!(s.c.mission().item_count, 4);
+}
+
+#[test]
+fn rtl_lands_at_home() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    s.req(Request::Reposition {
+        pos_m: [1.0, 1.0, f64::NAN],
+        yaw_rad: f64::NAN,
+    })
+    .unwrap();
+    s.run_s(10.0);
+    assert!((s.est.pos_m - Vec3::new(1.0, 1.0, 1.0)).norm() < 1e-6);
+    s.req(Request::ReturnToLaunch).unwrap();
+    let o = s.run_s(40.0);
+    assert!(!o.armed);
+    assert!(s.est.pos_m.xy().norm() < 1e-6, "at home: {:?}", s.est.pos_m);
+}
+
+#[test]
+fn reposition_is_checked_against_the_fence() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    let r = s.req(Request::Reposition {
+        pos_m: [100.0, 0.0, 1.0],
+        yaw_rad: f64::NAN,
+    });
+    assert!(matches!(r, Err(Refusal::Denied(ref t)) if t.contains("GF_MAX_HOR_DIST")));
+}
