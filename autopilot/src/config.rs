@@ -63,19 +63,35 @@ impl AutopilotConfig {
     }
 }
 
-/// Ground-station links (this stage: where heartbeats go).
+/// Ground-station links (PX4 SITL's conventions; docs/mavlink.md "Links").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GcsConfig {
-    /// UDP peers that receive telemetry, "host:port". Default: QGroundControl's
-    /// 127.0.0.1:14550 (PX4 SITL's convention).
+    /// UDP peers that receive telemetry, "host:port" (each link also answers
+    /// whoever sends to it). Default: QGroundControl's 127.0.0.1:14550.
     pub udp_out: Vec<String>,
+    /// The API link for MAVSDK and other off-board programs, "host:port"; the
+    /// port is offset by the instance number. Default 127.0.0.1:14540.
+    pub api_udp_out: String,
+    /// TCP server port for tools that connect (MAVProxy `--master=tcp:`),
+    /// offset by 10 × instance. Default 5760 (ArduPilot's and PX4's).
+    pub tcp_port_base: u16,
+    /// Parameter file that PREFLIGHT_STORAGE writes and the start reads.
+    /// Default "params.txt" in the log root.
+    pub param_file: Option<String>,
+    /// Geodetic origin of the world frame (GLOBAL_POSITION_INT, HOME_POSITION,
+    /// global mission frames). Default: the paper's lab (approximate).
+    pub origin: qball::geo::GeoOrigin,
 }
 
 impl Default for GcsConfig {
     fn default() -> Self {
         Self {
             udp_out: vec!["127.0.0.1:14550".to_string()],
+            api_udp_out: "127.0.0.1:14540".to_string(),
+            tcp_port_base: 5760,
+            param_file: None,
+            origin: qball::geo::GeoOrigin::default(),
         }
     }
 }
@@ -136,6 +152,24 @@ impl Config {
         self.link
             .validate()
             .map_err(|e| ConfigError::Invalid(format!("link.{e}")))?;
+        if self
+            .gcs
+            .api_udp_out
+            .parse::<std::net::SocketAddr>()
+            .is_err()
+        {
+            return Err(ConfigError::Invalid(format!(
+                "gcs.api_udp_out: '{}' is not host:port",
+                self.gcs.api_udp_out
+            )));
+        }
+        let o = &self.gcs.origin;
+        if !(o.lat_deg.abs() <= 89.0 && o.lon_deg.abs() <= 180.0 && o.alt_m.abs() <= 10_000.0) {
+            return Err(ConfigError::Invalid(format!(
+                "gcs.origin: latitude within ±89°, longitude ±180°, altitude ±10 km (got {}, {}, {})",
+                o.lat_deg, o.lon_deg, o.alt_m
+            )));
+        }
         for (i, p) in self.gcs.udp_out.iter().enumerate() {
             if p.parse::<std::net::SocketAddr>().is_err() {
                 return Err(ConfigError::Invalid(format!(

@@ -92,7 +92,19 @@ enum Cmd {
         sim: Option<String>,
         /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
         #[arg(long, conflicts_with = "sim")]
-        tcp: bool,
+        sim_tcp: bool,
+        /// Ground-station UDP link, `udpout:HOST:PORT` (send there, answer whoever
+        /// writes back) or `udpin:HOST:PORT` (listen); repeatable. Replaces the
+        /// default links (UDP 14550 for QGroundControl, 14540 + N for MAVSDK).
+        #[arg(long = "gcs", value_name = "LINK")]
+        gcs: Vec<String>,
+        /// Ground-station TCP server port (default 5760 + 10·instance).
+        #[arg(long, value_name = "PORT")]
+        tcp: Option<u16>,
+        /// Parameter file read at start and written by PREFLIGHT_STORAGE
+        /// (default: params.txt in the log root).
+        #[arg(long)]
+        param_file: Option<PathBuf>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -116,7 +128,7 @@ enum Cmd {
         sim: Option<String>,
         /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
         #[arg(long, conflicts_with = "sim")]
-        tcp: bool,
+        sim_tcp: bool,
     },
     /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
     Repro {
@@ -208,9 +220,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             seed,
             log_root,
             sim,
+            sim_tcp,
+            gcs,
             tcp,
+            param_file,
         } => {
-            let sim = if tcp {
+            let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
             } else {
                 sim
@@ -218,6 +233,15 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }
+            let gcs_links = if gcs.is_empty() {
+                None
+            } else {
+                let mut v = Vec::new();
+                for g in &gcs {
+                    v.push(g.parse().map_err(|e| format!("--gcs {e}"))?);
+                }
+                Some(v)
+            };
             let run = shell::session::Session {
                 cfg: &cfg,
                 config_path: cli.config.as_deref(),
@@ -226,6 +250,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 seed,
                 log_root: &log_root,
                 sim,
+                gcs_links,
+                gcs_tcp_port: tcp,
+                param_file,
             };
             run.serve().map_err(|e| e.to_string())
         }
@@ -238,9 +265,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             instance,
             log_root,
             sim,
-            tcp,
+            sim_tcp,
         } => {
-            let sim = if tcp {
+            let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
             } else {
                 sim
@@ -257,6 +284,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 seed,
                 log_root: &log_root,
                 sim,
+                gcs_links: None,
+                gcs_tcp_port: None,
+                param_file: None,
             };
             run.fly(&file, json).map_err(|e| e.to_string())
         }
@@ -352,6 +382,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 seed: 1,
                 log_root: &log_root,
                 sim: None,
+                gcs_links: None,
+                gcs_tcp_port: None,
+                param_file: None,
             };
             let mut rtf = Vec::new();
             let mut peaks = (0u64, 0u64);

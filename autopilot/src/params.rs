@@ -75,6 +75,18 @@ pub struct ExtraParams {
     /// Ground-station heartbeat loss before the data-link failsafe, s
     /// (COM_DL_LOSS_T). Choice: 5 s.
     pub gcs_loss_s: f64,
+    /// Armed on the floor this long without a take-off: disarm, s
+    /// (COM_DISARM_PRFLT). Choice: 10 s, PX4's default.
+    pub disarm_preflight_s: f64,
+    /// Peak speed of the transfers flown by modes and missions, m/s
+    /// (MPC_XY_CRUISE). Choice: 0.5 m/s, the Appendix B transfer default.
+    pub cruise_speed_mps: f64,
+    /// Geofence: largest height above home of a commanded point, m
+    /// (GF_MAX_VER_DIST). Choice: 3 m, a lab's ceiling.
+    pub fence_height_m: f64,
+    /// Geofence: largest horizontal distance from home of a commanded point, m
+    /// (GF_MAX_HOR_DIST). Choice: 5 m, a lab's half-width.
+    pub fence_distance_m: f64,
 }
 
 impl Default for ExtraParams {
@@ -84,6 +96,10 @@ impl Default for ExtraParams {
             offboard_timeout_s: 0.5,
             offboard_land_s: 5.0,
             gcs_loss_s: 5.0,
+            disarm_preflight_s: 10.0,
+            cruise_speed_mps: 0.5,
+            fence_height_m: 3.0,
+            fence_distance_m: 5.0,
         }
     }
 }
@@ -101,6 +117,14 @@ impl ExtraParams {
             ),
             ("offboard_land_s", self.offboard_land_s, "COM_OF_LAND_T"),
             ("gcs_loss_s", self.gcs_loss_s, "COM_DL_LOSS_T"),
+            (
+                "disarm_preflight_s",
+                self.disarm_preflight_s,
+                "COM_DISARM_PRFLT",
+            ),
+            ("cruise_speed_mps", self.cruise_speed_mps, "MPC_XY_CRUISE"),
+            ("fence_height_m", self.fence_height_m, "GF_MAX_VER_DIST"),
+            ("fence_distance_m", self.fence_distance_m, "GF_MAX_HOR_DIST"),
         ] {
             let (min, max) = index_of(def)
                 .and_then(|i| DEFS.get(i))
@@ -525,6 +549,18 @@ table! {
     { name: "COM_DL_LOSS_T", ty: Real32, unit: "s", min: 1.0, max: 300.0,
       description: "Ground-station heartbeat loss before failsafe (choice: 5)" }
       => extra_real!(gcs_loss_s);
+    { name: "COM_DISARM_PRFLT", ty: Real32, unit: "s", min: 1.0, max: 300.0,
+      description: "Armed on the floor without take-off before disarming (choice: 10, PX4)" }
+      => extra_real!(disarm_preflight_s);
+    { name: "MPC_XY_CRUISE", ty: Real32, unit: "m/s", min: 0.05, max: 3.0,
+      description: "Peak speed of mode and mission transfers (choice: 0.5, Appendix B transfer)" }
+      => extra_real!(cruise_speed_mps);
+    { name: "GF_MAX_VER_DIST", ty: Real32, unit: "m", min: 0.5, max: 100.0,
+      description: "Geofence: highest commanded point above home (choice: 3, lab ceiling)" }
+      => extra_real!(fence_height_m);
+    { name: "GF_MAX_HOR_DIST", ty: Real32, unit: "m", min: 0.5, max: 1000.0,
+      description: "Geofence: farthest commanded point from home (choice: 5, lab half-width)" }
+      => extra_real!(fence_distance_m);
 }
 
 #[cfg(test)]

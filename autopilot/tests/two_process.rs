@@ -222,7 +222,7 @@ fn two_instances_fly_side_by_side_on_tcp() {
                     .display()
                     .to_string(),
                 "--json",
-                "--tcp",
+                "--sim-tcp",
                 "--instance",
                 inst,
             ])

@@ -8,6 +8,7 @@
 //! nominal parameters (26) and the rotation helpers.
 
 pub mod airframe;
+pub mod geo;
 pub mod mixer;
 pub mod so3;
 

@@ -52,6 +52,21 @@ pub struct CommanderConfig {
     pub max_distance_m: f64,
 }
 
+impl CommanderConfig {
+    /// The settings held in the parameter table's extra block.
+    pub fn from_extra(x: &crate::params::ExtraParams) -> Self {
+        Self {
+            takeoff_alt_m: x.takeoff_alt_m,
+            offboard_timeout_s: x.offboard_timeout_s,
+            offboard_land_s: x.offboard_land_s,
+            disarm_preflight_s: x.disarm_preflight_s,
+            cruise_speed_mps: x.cruise_speed_mps,
+            max_height_m: x.fence_height_m,
+            max_distance_m: x.fence_distance_m,
+        }
+    }
+}
+
 impl Default for CommanderConfig {
     fn default() -> Self {
         Self {
@@ -199,6 +214,7 @@ pub struct Commander {
     armed_on_ground_since_us: Option<u64>,
     events: Vec<Event>,
     t_us: u64,
+    last_output: CommanderOutput,
 }
 
 fn text(sev: Severity, s: impl Into<String>) -> Event {
@@ -232,6 +248,14 @@ impl Commander {
             armed_on_ground_since_us: None,
             events: Vec::new(),
             t_us: 0,
+            last_output: CommanderOutput {
+                setpoint: hold,
+                armed: false,
+                hold_integrators: true,
+                mode: FlightMode::Posctl,
+                landed_state: LandedState::OnGround,
+                phase_code: 4.0,
+            },
         }
     }
 
@@ -830,14 +854,20 @@ impl Commander {
                 _ => LandedState::InAir,
             }
         };
-        CommanderOutput {
+        self.last_output = CommanderOutput {
             setpoint: self.last_sp,
             armed,
             hold_integrators,
             mode: self.mode,
             landed_state,
             phase_code,
-        }
+        };
+        self.last_output
+    }
+
+    /// The output of the last [`Commander::update`].
+    pub fn last_output(&self) -> CommanderOutput {
+        self.last_output
     }
 }
 

@@ -330,3 +330,9 @@ fn reposition_is_checked_against_the_fence() {
     });
     assert!(matches!(r, Err(Refusal::Denied(ref t)) if t.contains("GF_MAX_HOR_DIST")));
 }
+
+#[test]
+fn parameter_defaults_are_the_commander_defaults() {
+    let x = crate::params::ExtraParams::default();
+    assert_eq!(CommanderConfig::from_extra(&x), CommanderConfig::default());
+}

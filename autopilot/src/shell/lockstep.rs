@@ -6,7 +6,6 @@
 //! carrying the same time; the simulator advances only when it arrives. Nothing
 //! here reads the wall clock.
 
-use super::gcs::Gcs;
 use super::logs::AutopilotLog;
 use super::signals::Stop;
 use super::ShellError;
@@ -34,10 +33,23 @@ pub struct DriverCommand {
     pub done: bool,
 }
 
-/// Where set-points come from: a mission, or (serve mode) holding on the floor.
+/// Where set-points come from: a mission file, or (serve mode) the commander
+/// driven by ground stations.
 pub trait Driver {
-    fn command(&mut self, t_us: u64, estimate: Option<&VehicleState>) -> DriverCommand;
+    /// The command for this tick; `healthy` is the estimator's health.
+    fn command(
+        &mut self,
+        t_us: u64,
+        estimate: Option<&VehicleState>,
+        healthy: bool,
+    ) -> DriverCommand;
+    /// After the control update (telemetry, records).
     fn after_tick(&mut self, _t_us: u64, _cmd: &DriverCommand, _out: &PilotOutput) {}
+    /// A changed autopilot configuration to apply before this tick's control
+    /// update (a ground station tuned a gain): applied bumplessly.
+    fn take_config(&mut self) -> Option<autopilot::config::AutopilotConfig> {
+        None
+    }
 }
 
 /// How the loop ended.
@@ -89,15 +101,11 @@ fn link_lost(e: &std::io::Error) -> bool {
 }
 
 /// Runs until the driver is done, a signal arrives, or the link fails.
-// Each argument is a distinct resource the loop drives (link, pilot, driver, two
-// sinks, fixed setup, counters, liveness probe); bundling them would only rename them.
-#[allow(clippy::too_many_arguments)]
 pub fn run(
     link: &mut Link,
     pilot: &mut Pilot,
     driver: &mut dyn Driver,
     log: &mut AutopilotLog,
-    gcs: &mut Gcs,
     setup: &LoopSetup,
     stats: &mut LoopStats,
     mut sim_alive: impl FnMut() -> Option<String>,
@@ -154,7 +162,10 @@ pub fn run(
         };
         let t_us = imu.time_us;
         pilot.on_imu(t_us, imu.gyro_radps, imu.accel_mps2);
-        let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref());
+        let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref(), pilot.healthy(t_us));
+        if let Some(cfg) = driver.take_config() {
+            pilot.apply_config(&cfg);
+        }
         if cmd.done {
             send_poweroff(link)?;
             log.flush()?;
@@ -198,7 +209,6 @@ pub fn run(
             pilot.healthy(t_us),
         )?;
         driver.after_tick(t_us, &cmd, &out);
-        gcs.tick(t_us, cmd.mode, cmd.armed, cmd.armed);
         stats.ticks += 1;
         stats.last_t_us = t_us;
     }

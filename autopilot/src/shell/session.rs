@@ -2,17 +2,21 @@
 //! both cleanly, and (for `fly`) report the flight from the two logs.
 
 use super::child::{describe, SitlArgs, SitlChild};
-use super::gcs::Gcs;
+use super::gcs::links::LinkSpec;
+use super::gcs::{Gcs, GcsSetup};
 use super::lockstep::{self, Driver, DriverCommand, LoopEnd, LoopSetup, LoopStats};
 use super::logs::{new_log_dir, peak_rss_kb, AutopilotLog, Truth};
+use super::serve::{Monitor, ServeDriver};
 use super::signals::Stop;
 use super::{ShellError, Speed};
+use autopilot::commander::{Commander, CommanderConfig};
 use autopilot::config::Config;
 use autopilot::control::VehicleState;
 use autopilot::flight::{phase_code, Flight, FlyOutput, Recorder};
 use autopilot::modes::FlightMode;
+use autopilot::params::{ExtraParams, ParamTable};
 use autopilot::pilot::{Pilot, PilotOutput};
-use mission::{FlatOutput, MissionFile, Phase};
+use mission::{MissionFile, Phase};
 use qball::Vec3;
 use simlink::transport::{Endpoint, Link};
 use std::path::{Path, PathBuf};
@@ -39,25 +43,13 @@ pub struct Session<'a> {
     pub seed: u64,
     pub log_root: &'a Path,
     pub sim: Option<String>,
-}
-
-/// Serve mode: on the floor, disarmed, until a signal (the GCS side arrives next stage).
-struct Hold {
-    pos_m: Vec3,
-    yaw_rad: f64,
-}
-
-impl Driver for Hold {
-    fn command(&mut self, _t_us: u64, _est: Option<&VehicleState>) -> DriverCommand {
-        DriverCommand {
-            setpoint: FlatOutput::hold(self.pos_m, self.yaw_rad),
-            armed: false,
-            hold_integrators: true,
-            phase: 0.0,
-            mode: FlightMode::Posctl,
-            done: false,
-        }
-    }
+    /// Ground-station UDP links (`--gcs`); None: the configuration's.
+    pub gcs_links: Option<Vec<LinkSpec>>,
+    /// Ground-station TCP server port (`--tcp`); None: 5760 + 10·instance.
+    pub gcs_tcp_port: Option<u16>,
+    /// Parameter file (`--param-file`); None: the configuration's, else
+    /// `params.txt` in the log root.
+    pub param_file: Option<PathBuf>,
 }
 
 /// Mission mode: the Appendix B commander, recording what it flew.
@@ -70,10 +62,11 @@ struct MissionDriver {
     /// 500 ticks (VmHWM only grows, so sampling loses nothing but the last second).
     sitl_pid: Option<u32>,
     sitl_peak_kb: Option<u64>,
+    monitor: Option<Monitor>,
 }
 
 impl Driver for MissionDriver {
-    fn command(&mut self, t_us: u64, est: Option<&VehicleState>) -> DriverCommand {
+    fn command(&mut self, t_us: u64, est: Option<&VehicleState>, _healthy: bool) -> DriverCommand {
         let c = self.flight.command(t_us, est);
         if c.done {
             self.completed = true;
@@ -97,6 +90,9 @@ impl Driver for MissionDriver {
     }
 
     fn after_tick(&mut self, t_us: u64, cmd: &DriverCommand, _out: &PilotOutput) {
+        if let Some(m) = self.monitor.as_mut() {
+            m.tick(t_us, cmd);
+        }
         let phase = mission_phase(cmd.phase);
         self.records.push((t_us, phase, cmd.setpoint.pos_m));
         if self.records.len().is_multiple_of(500) {
@@ -123,7 +119,7 @@ struct Running {
     log_dir: PathBuf,
     pilot: Pilot,
     stop: Stop,
-    gcs: Gcs,
+    system_id: u8,
 }
 
 impl Session<'_> {
@@ -196,14 +192,13 @@ impl Session<'_> {
         }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);
-        let gcs = Gcs::new(&self.cfg.gcs.udp_out, system_id);
         Ok(Running {
             child,
             link,
             log_dir,
             pilot: Pilot::new(&self.cfg.autopilot),
             stop,
-            gcs,
+            system_id,
         })
     }
 
@@ -226,7 +221,6 @@ impl Session<'_> {
             &mut r.pilot,
             driver,
             &mut log,
-            &mut r.gcs,
             &setup,
             stats,
             || child.try_status().map(|s| describe(Some(s))),
@@ -235,21 +229,86 @@ impl Session<'_> {
         result
     }
 
+    /// The ground-station links: `--gcs` or the configuration's GCS and API
+    /// peers (the API port offset by the instance, as PX4 SITL does).
+    pub fn link_specs(&self) -> Result<Vec<LinkSpec>, ShellError> {
+        if let Some(l) = &self.gcs_links {
+            return Ok(l.clone());
+        }
+        let mut v = Vec::new();
+        for p in &self.cfg.gcs.udp_out {
+            v.push(
+                p.parse()
+                    .map_err(|e| ShellError::Setup(format!("gcs.udp_out: {e}")))?,
+            );
+        }
+        let mut api: std::net::SocketAddr = self
+            .cfg
+            .gcs
+            .api_udp_out
+            .parse()
+            .map_err(|e| ShellError::Setup(format!("gcs.api_udp_out: {e}")))?;
+        api.set_port(api.port().saturating_add(self.instance));
+        v.push(LinkSpec::UdpOut(api));
+        Ok(v)
+    }
+
+    /// The parameter file: `--param-file`, the configuration's, or
+    /// `<log root>/params.txt`.
+    pub fn param_file(&self) -> PathBuf {
+        self.param_file
+            .clone()
+            .or_else(|| self.cfg.gcs.param_file.as_ref().map(PathBuf::from))
+            .unwrap_or_else(|| self.log_root.join("params.txt"))
+    }
+
     /// `autopilot sitl`: until SIGINT/SIGTERM.
     pub fn serve(&self) -> Result<ExitCode, ShellError> {
+        let specs = self.link_specs()?;
+        let tcp_port = self.gcs_tcp_port.unwrap_or_else(|| {
+            self.cfg
+                .gcs
+                .tcp_port_base
+                .saturating_add(self.instance.saturating_mul(10))
+        });
+        // Parameters: the configuration, then the saved file if there is one.
+        let param_file = self.param_file();
+        let mut params = ParamTable::new(self.cfg.clone(), ExtraParams::default());
+        if param_file.exists() {
+            match params.load(&param_file) {
+                Ok(n) => eprintln!("autopilot: {n} parameters from {}", param_file.display()),
+                Err(e) => {
+                    return Err(ShellError::Setup(format!("parameter file: {e}")));
+                }
+            }
+        }
         let mut r = self.start("sitl", (0.0, 0.0, 0.0))?;
+        r.pilot.apply_config(&params.config().autopilot);
+        let origin = self.cfg.gcs.origin;
+        let gcs = Gcs::open(&GcsSetup {
+            links: specs.clone(),
+            tcp_port: Some(tcp_port),
+            system_id: r.system_id,
+            log_dir: &r.log_dir,
+            param_file,
+            origin,
+        })
+        .map_err(|e| ShellError::Setup(format!("ground-station link: {e}")))?;
         eprintln!(
-            "autopilot: vehicle {} up (simulator speed {}); heartbeats to {:?}; Ctrl-C stops",
-            1 + u32::from(self.instance),
+            "autopilot: vehicle {} up (simulator speed {}); MAVLink to {:?}, TCP server on port {tcp_port}; Ctrl-C stops",
+            r.system_id,
             self.speed,
-            self.cfg.gcs.udp_out
+            specs
         );
-        let mut driver = Hold {
-            pos_m: Vec3::zeros(),
-            yaw_rad: 0.0,
-        };
+        let commander = Commander::new(
+            CommanderConfig::from_extra(params.extra()),
+            Vec3::zeros(),
+            0.0,
+        );
+        let mut driver = ServeDriver::new(commander, gcs, params, origin);
         let mut stats = LoopStats::default();
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
+        driver.gcs.flush();
         let status = r.child.finish(Duration::from_secs(2));
         match end {
             Ok(LoopEnd::Signal { signal, t_us }) => {
@@ -309,7 +368,12 @@ impl Session<'_> {
         let began = Instant::now();
         let mut r = self.start(&file.name, (p0.x, p0.y, yaw))?;
         let sitl_pid = r.child.pid();
+        let monitor = self
+            .link_specs()
+            .ok()
+            .and_then(|specs| Monitor::open(&specs, r.system_id).ok());
         let mut driver = MissionDriver {
+            monitor,
             flight,
             records: Vec::new(),
             motors_off_us: None,

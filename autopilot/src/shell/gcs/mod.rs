@@ -1,79 +1,572 @@
-//! The ground-station side of this stage: a HEARTBEAT once per second of
-//! simulation time to each configured UDP peer (QGroundControl listens on 14550).
+//! The ground-station side of the vehicle: links, routing, commands, off-board
+//! set-points, parameters, missions and telemetry (docs/mavlink.md).
+//!
+//! [`Gcs::handle_incoming`] runs once per control tick before the commander
+//! updates: it drains every socket and turns each message into a commander
+//! request, a parameter or mission protocol step, or a direct answer (PING,
+//! TIMESYNC, REQUEST_MESSAGE). [`Gcs::send_outgoing`] runs after the control
+//! update: commander events become STATUSTEXT / MISSION_ITEM_REACHED /
+//! MISSION_CURRENT, and the telemetry streams that are due are sent. Both run
+//! on simulation time; the only wall clock here times the mission protocol's
+//! retries (a link property) and stamps the `.tlog`.
 
-use autopilot::modes::FlightMode;
-use mavlink::dialects::common::{
-    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
-};
-use mavlink::MavHeader;
-use std::net::{SocketAddr, UdpSocket};
+// Ground stations still send the superseded messages (PING, SET_MODE,
+// MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT): they must be answered.
+#![allow(deprecated)]
 
-/// Heartbeat sender on simulation time.
+pub mod commands;
+pub mod links;
+pub mod mission_frames;
+pub mod mission_proto;
+pub mod param_proto;
+pub mod telemetry;
+pub mod tlog;
+
+use self::links::{Decoded, Incoming, LinkSpec, Links, PeerId};
+use self::param_proto::{Ids, ParamEvent, ParamProtocol, Reply, TextIds, ALL_PEERS};
+use self::telemetry::{Schedule, Snapshot};
+use autopilot::commander::{Commander, CommanderConfig, Event, Severity};
+use autopilot::config::AutopilotConfig;
+use autopilot::control::VehicleState;
+use autopilot::params::ParamTable;
+use mavlink::dialects::common::*;
+use mavlink::MessageData;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Where the ground-station side listens and logs.
+pub struct GcsSetup<'a> {
+    pub links: Vec<LinkSpec>,
+    pub tcp_port: Option<u16>,
+    pub system_id: u8,
+    /// The flight's log folder: `gcs.tlog` and `events.log` go there.
+    pub log_dir: &'a Path,
+    /// PREFLIGHT_STORAGE reads and writes this file.
+    pub param_file: PathBuf,
+    pub origin: simlink::frames::GeoOrigin,
+}
+
+/// What the vehicle is, for one tick of message handling.
+pub struct Vehicle<'a> {
+    pub t_us: u64,
+    pub commander: &'a mut Commander,
+    pub params: &'a mut ParamTable,
+    /// Set when a parameter changed the autopilot configuration.
+    pub new_config: &'a mut Option<AutopilotConfig>,
+    pub healthy: bool,
+    pub est: Option<&'a VehicleState>,
+}
+
+/// Most mission items stored (MAV_MISSION_NO_SPACE beyond): a lab mission is
+/// tens of items; the cap bounds what a rogue upload can allocate.
+pub const MISSION_CAPACITY: u16 = 256;
+
+/// Parameters a ground station may change only while disarmed: they rebuild
+/// the controller (its states start at zero), which in flight is a bump.
+const DISARMED_ONLY: &[&str] = &["CTRL_TYPE"];
+
+/// The ground-station side; see the module docs.
 pub struct Gcs {
-    socket: Option<UdpSocket>,
-    peers: Vec<SocketAddr>,
-    system_id: u8,
-    next_us: u64,
-    seq: u8,
+    links: Links,
+    ids: Ids,
+    origin: simlink::frames::GeoOrigin,
+    params: ParamProtocol,
+    missions: mission_proto::MissionProtocol,
+    schedules: HashMap<PeerId, Schedule>,
+    text_ids: TextIds,
+    replies: Vec<Reply>,
+    incoming: Vec<Incoming>,
+    acks: commands::AckCache,
+    next_heartbeat_us: u64,
+    events: Option<std::io::BufWriter<std::fs::File>>,
+    tlog: Option<tlog::Tlog>,
+    param_file: PathBuf,
+    wall0: Instant,
+}
+
+fn severity(s: Severity) -> MavSeverity {
+    match s {
+        Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+        Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+        Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+        Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+    }
 }
 
 impl Gcs {
-    /// `peers` as "host:port"; unparsable ones are reported and skipped.
-    pub fn new(peers: &[String], system_id: u8) -> Self {
-        let peers: Vec<SocketAddr> = peers
-            .iter()
-            .filter_map(|p| match p.parse() {
-                Ok(a) => Some(a),
-                Err(e) => {
-                    eprintln!("autopilot: ignoring GCS peer '{p}': {e}");
-                    None
-                }
-            })
-            .collect();
-        let socket = UdpSocket::bind("0.0.0.0:0").ok();
-        Self {
-            socket,
-            peers,
-            system_id,
-            next_us: 0,
-            seq: 0,
+    /// Opens the links; a link that cannot open is an error naming it.
+    pub fn open(setup: &GcsSetup) -> std::io::Result<Self> {
+        let ids = Ids {
+            system: setup.system_id,
+            component: 1,
+        };
+        let links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
+        let events = std::fs::File::create(setup.log_dir.join("events.log"))
+            .ok()
+            .map(std::io::BufWriter::new);
+        let tlog = tlog::Tlog::create(setup.log_dir).ok();
+        Ok(Self {
+            links,
+            ids,
+            origin: setup.origin,
+            params: ParamProtocol::new(ids),
+            missions: mission_proto::MissionProtocol::new(ids, MISSION_CAPACITY),
+            schedules: HashMap::new(),
+            text_ids: TextIds::new(0xc000, 0xffff),
+            replies: Vec::new(),
+            incoming: Vec::new(),
+            acks: commands::AckCache::default(),
+            next_heartbeat_us: 0,
+            events,
+            tlog,
+            param_file: setup.param_file.clone(),
+            wall0: Instant::now(),
+        })
+    }
+
+    /// The link sockets (tests read the bound ports).
+    pub fn links(&self) -> &Links {
+        &self.links
+    }
+
+    fn wall_ms(&self) -> u64 {
+        self.wall0.elapsed().as_millis() as u64
+    }
+
+    /// Appends a line to `events.log` (sim time first).
+    pub fn log_event(&mut self, t_us: u64, text: &str) {
+        if let Some(f) = self.events.as_mut() {
+            let _ = writeln!(f, "{:.3} {text}", t_us as f64 * 1e-6);
         }
     }
 
-    /// Sends a heartbeat when one is due at `t_us`.
-    pub fn tick(&mut self, t_us: u64, mode: FlightMode, armed: bool, active: bool) {
-        if t_us < self.next_us {
-            return;
+    fn text_to(&mut self, peer: usize, sev: MavSeverity, text: &str) {
+        param_proto::push_statustext(&mut self.replies, peer, sev, text, &mut self.text_ids);
+    }
+
+    /// Drains the sockets and handles every message (module docs).
+    pub fn handle_incoming(&mut self, v: &mut Vehicle) {
+        let mut incoming = std::mem::take(&mut self.incoming);
+        incoming.clear();
+        self.links.poll(&mut incoming);
+        for m in &incoming {
+            self.schedules.entry(m.peer).or_default();
+            self.dispatch(m, v);
         }
-        self.next_us = t_us + 1_000_000;
-        let Some(sock) = &self.socket else { return };
-        let mut base = MavModeFlag::from_bits_truncate(mode.base_mode_bits());
-        if armed {
-            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-        }
-        let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: mode.custom_mode(),
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: base,
-            system_status: if active {
-                MavState::MAV_STATE_ACTIVE
-            } else {
-                MavState::MAV_STATE_STANDBY
-            },
-            mavlink_version: 3,
-        });
-        let header = MavHeader {
-            system_id: self.system_id.into(),
-            component_id: 1,
-            sequence: self.seq,
+        self.incoming = incoming;
+        self.params.poll(v.params, &mut self.replies);
+        let now = self.wall_ms();
+        self.missions.poll(now, &mut self.replies);
+        self.flush_replies();
+    }
+
+    fn for_us(&self, system: u8, component: u8) -> bool {
+        (system == 0 || system == self.ids.system)
+            && (component == 0 || component == self.ids.component)
+    }
+
+    fn dispatch(&mut self, m: &Incoming, v: &mut Vehicle) {
+        let msg = match &m.msg {
+            Decoded::Msg(msg) => msg,
+            Decoded::Raw { msg_id, payload } => {
+                // A command the dialect cannot decode is still answered.
+                if let Some(cmd) = commands::CommandIn::from_raw(*msg_id, payload) {
+                    if self.for_us(cmd.target_system, cmd.target_component) {
+                        self.command(m, &cmd, v);
+                    }
+                }
+                return;
+            }
         };
-        self.seq = self.seq.wrapping_add(1);
-        let mut buf = Vec::with_capacity(32);
-        if mavlink::write_v2_msg(&mut buf, header, &msg).is_ok() {
-            for p in &self.peers {
-                let _ = sock.send_to(&buf, p);
+        match msg {
+            MavMessage::COMMAND_LONG(c) => {
+                let cmd = commands::CommandIn::from_long(c);
+                if self.for_us(cmd.target_system, cmd.target_component) {
+                    self.command(m, &cmd, v);
+                }
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let cmd = commands::CommandIn::from_int(c);
+                if self.for_us(cmd.target_system, cmd.target_component) {
+                    self.command(m, &cmd, v);
+                }
+            }
+            MavMessage::SET_MODE(s) if s.target_system == self.ids.system => {
+                // Legacy mode change (no acknowledgement in the protocol).
+                let cmd = commands::CommandIn::set_mode(s);
+                self.command(m, &cmd, v);
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
+                if self.for_us(s.target_system, s.target_component) =>
+            {
+                match commands::offboard_target(s, v.est) {
+                    Ok(target) => v.commander.offboard_setpoint(v.t_us, target),
+                    Err(why) => {
+                        if self.acks.warn_once(m.peer, 82) {
+                            self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &why);
+                        }
+                    }
+                }
+            }
+            MavMessage::PARAM_SET(p) if self.ids.is_for_us(p.target_system) => {
+                let name = p.param_id.to_str().unwrap_or("").trim_end_matches('\0');
+                if v.commander.armed() && DISARMED_ONLY.contains(&name) {
+                    self.refuse_param(
+                        m.peer,
+                        name,
+                        v.params,
+                        "disarm first: it rebuilds the controller",
+                    );
+                    return;
+                }
+                self.param_message(m.peer, msg, v);
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) | MavMessage::PARAM_REQUEST_READ(_) => {
+                self.param_message(m.peer, msg, v);
+            }
+            MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_ITEM_INT(_)
+            | MavMessage::MISSION_ITEM(_)
+            | MavMessage::MISSION_REQUEST_LIST(_)
+            | MavMessage::MISSION_REQUEST_INT(_)
+            | MavMessage::MISSION_REQUEST(_)
+            | MavMessage::MISSION_ACK(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_SET_CURRENT(_) => self.mission_message(m, msg, v),
+            MavMessage::PING(p) => {
+                // A request has target 0/0; an answer to one of ours is ignored.
+                if p.target_system == 0 && p.target_component == 0 {
+                    self.replies.push(Reply {
+                        peer: m.peer,
+                        msg: MavMessage::PING(PING_DATA {
+                            time_usec: p.time_usec,
+                            seq: p.seq,
+                            target_system: m.header.system_id as u8,
+                            target_component: m.header.component_id,
+                        }),
+                    });
+                }
+            }
+            MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
+                self.replies.push(Reply {
+                    peer: m.peer,
+                    msg: MavMessage::TIMESYNC(TIMESYNC_DATA {
+                        tc1: (v.t_us as i64).saturating_mul(1000),
+                        ts1: t.ts1,
+                        target_system: m.header.system_id as u8,
+                        target_component: m.header.component_id,
+                    }),
+                });
+            }
+            _ => {}
+        }
+    }
+
+    fn refuse_param(&mut self, peer: usize, name: &str, table: &ParamTable, why: &str) {
+        if let Some((index, value)) = table.get(name) {
+            if let Some((def, _)) = table.get_index(index) {
+                self.replies.push(Reply {
+                    peer,
+                    msg: param_proto::param_value(table, index, def, value),
+                });
             }
         }
+        let text = format!("{name}: {why}");
+        self.text_to(peer, MavSeverity::MAV_SEVERITY_WARNING, &text);
+    }
+
+    fn param_message(&mut self, peer: usize, msg: &MavMessage, v: &mut Vehicle) {
+        if let Some(ParamEvent::Changed { name, old, new }) =
+            self.params.handle(peer, msg, v.params, &mut self.replies)
+        {
+            *v.new_config = Some(v.params.config().autopilot.clone());
+            v.commander
+                .set_config(CommanderConfig::from_extra(v.params.extra()));
+            self.log_event(
+                v.t_us,
+                &format!("PARAM {name} {old} -> {new} (peer {peer})"),
+            );
+        }
+    }
+
+    fn mission_message(&mut self, m: &Incoming, msg: &MavMessage, v: &mut Vehicle) {
+        let now = self.wall_ms();
+        let frames = mission_frames::FrameRef {
+            origin: self.origin,
+            home_z_m: v.commander.home_m().z,
+        };
+        let home = v.commander.home_m();
+        let extra = *v.params.extra();
+        let running = v.commander.mission_running();
+        let mut converted: Option<autopilot::commander::MissionPlan> = None;
+        let mut validate =
+            |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
+                if running {
+                    return Err((
+                        MavMissionResult::MAV_MISSION_DENIED,
+                        "Mission running: switch to LOITER before changing it".into(),
+                    ));
+                }
+                let items = mission_frames::items_from_wire(list, &frames)?;
+                let ctx = mission::items::ItemContext {
+                    home_m: home.into(),
+                    takeoff_alt_m: extra.takeoff_alt_m,
+                    cruise_speed_mps: extra.cruise_speed_mps,
+                    max_items: usize::from(MISSION_CAPACITY),
+                };
+                let c = mission::items::to_sequence(&items, &ctx)
+                    .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
+                converted = Some(autopilot::commander::MissionPlan {
+                    sequence: c.sequence,
+                    leg_items: c.leg_items,
+                    item_count: list.len() as u16,
+                });
+                Ok(())
+            };
+        let event = self.missions.handle(
+            m.peer,
+            &m.header,
+            msg,
+            now,
+            &mut validate,
+            &mut self.replies,
+        );
+        use mission_proto::MissionEvent;
+        match event {
+            Some(MissionEvent::Uploaded { .. }) => {
+                let plan = converted.take().unwrap_or_default();
+                let n = plan.item_count;
+                match v.commander.set_mission(plan) {
+                    Ok(()) => self.log_event(v.t_us, &format!("MISSION uploaded, {n} items")),
+                    Err(e) => self.log_event(v.t_us, &format!("MISSION refused: {}", e.text())),
+                }
+            }
+            Some(MissionEvent::Cleared) => {
+                let _ = v.commander.set_mission(Default::default());
+                self.log_event(v.t_us, "MISSION cleared");
+            }
+            Some(MissionEvent::SetCurrent(seq)) => {
+                if let Err(e) = v.commander.set_mission_current(seq) {
+                    self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, e.text());
+                }
+            }
+            None => {}
+        }
+    }
+
+    fn command(&mut self, m: &Incoming, cmd: &commands::CommandIn, v: &mut Vehicle) {
+        let key = commands::AckKey::new(m.peer, &m.header, cmd);
+        if cmd.confirmation > 0 {
+            if let Some(result) = self.acks.get(&key, v.t_us) {
+                // A retry of a command already executed: the same answer again.
+                self.ack(m, cmd, result);
+                return;
+            }
+        }
+        let (result, text) = commands::execute(self, m.peer, cmd, v);
+        if let Some(t) = text {
+            self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &t);
+            self.log_event(v.t_us, &format!("COMMAND {} refused: {t}", cmd.command));
+        }
+        self.acks.put(key, result, v.t_us);
+        if cmd.wants_ack {
+            self.ack(m, cmd, result);
+        }
+        self.after_command(m, cmd, result, v);
+    }
+
+    fn ack(&mut self, m: &Incoming, cmd: &commands::CommandIn, result: MavResult) {
+        let msg = commands::ack_message(cmd, result, &m.header);
+        self.replies.push(Reply { peer: m.peer, msg });
+    }
+
+    /// REQUEST_MESSAGE and friends answer after their ACK (the spec's order).
+    fn after_command(
+        &mut self,
+        m: &Incoming,
+        cmd: &commands::CommandIn,
+        result: MavResult,
+        v: &mut Vehicle,
+    ) {
+        if result != MavResult::MAV_RESULT_ACCEPTED {
+            return;
+        }
+        for id in commands::requested_messages(cmd) {
+            match id {
+                commands::Requested::Message(id) => {
+                    if let Some(msg) = self.build_now(id, v) {
+                        self.replies.push(Reply { peer: m.peer, msg });
+                    }
+                }
+                commands::Requested::Mode(index) => {
+                    if let Some(msg) = telemetry::available_mode(index) {
+                        self.replies.push(Reply { peer: m.peer, msg });
+                    }
+                }
+                commands::Requested::Interval(id) => {
+                    let us = self
+                        .schedules
+                        .get(&m.peer)
+                        .and_then(|s| s.interval_us(id))
+                        .map_or(-1, |u| if u == 0 { -1 } else { u as i32 });
+                    self.replies.push(Reply {
+                        peer: m.peer,
+                        msg: MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                            interval_us: us,
+                            message_id: id as u16,
+                        }),
+                    });
+                }
+            }
+        }
+    }
+
+    /// A message built from the vehicle's state outside the telemetry tick
+    /// (REQUEST_MESSAGE): the commander's last output stands for this tick's.
+    fn build_now(&self, id: u32, v: &Vehicle) -> Option<MavMessage> {
+        let out = v.commander.last_output();
+        let battery = autopilot::battery::Battery::default();
+        let snap = Snapshot {
+            t_us: v.t_us,
+            est: v.est,
+            healthy: v.healthy,
+            out: &out,
+            rotor_cmd_n: [0.0; 4],
+            rotor_max_n: 1.0,
+            battery: &battery,
+            home_m: v.commander.home_m(),
+            home_yaw_rad: v.commander.home_yaw_rad(),
+            origin: &self.origin,
+            mission_seq: v.commander.mission_current_item(),
+            mission_total: v.commander.mission().item_count,
+            mission_running: v.commander.mission_running(),
+            mission_id: self.missions.opaque_id(),
+            sim_link_ok: true,
+            rx_bad: self.links.counters().rx_bad,
+        };
+        telemetry::build(id, &snap, self.ids.system)
+    }
+
+    /// Set the message interval of `id` for `peer`.
+    pub fn set_interval(&mut self, peer: PeerId, id: u32, interval_us: f64) -> bool {
+        self.schedules
+            .entry(peer)
+            .or_default()
+            .set_interval(id, interval_us)
+    }
+
+    /// MISSION_CURRENT.mission_id: the stored plan's id.
+    pub fn mission_opaque_id(&self) -> u32 {
+        self.missions.opaque_id()
+    }
+
+    pub fn param_file(&self) -> &Path {
+        &self.param_file
+    }
+
+    /// Commander events and due telemetry (module docs).
+    pub fn send_outgoing(&mut self, snap: &Snapshot, events: Vec<Event>) {
+        for e in events {
+            match e {
+                Event::Text(sev, text) => {
+                    self.log_event(snap.t_us, &text);
+                    param_proto::push_statustext(
+                        &mut self.replies,
+                        ALL_PEERS,
+                        severity(sev),
+                        &text,
+                        &mut self.text_ids,
+                    );
+                }
+                Event::ItemReached(seq) => {
+                    self.log_event(snap.t_us, &format!("MISSION item {seq} reached"));
+                    self.replies.push(Reply {
+                        peer: ALL_PEERS,
+                        msg: MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq }),
+                    });
+                }
+                Event::MissionCurrent(_) => {
+                    if let Some(msg) =
+                        telemetry::build(MISSION_CURRENT_DATA::ID, snap, self.ids.system)
+                    {
+                        self.replies.push(Reply {
+                            peer: ALL_PEERS,
+                            msg,
+                        });
+                    }
+                }
+            }
+        }
+        if snap.t_us >= self.next_heartbeat_us {
+            self.next_heartbeat_us = snap.t_us + 1_000_000;
+            self.replies.push(Reply {
+                peer: ALL_PEERS,
+                msg: telemetry::heartbeat(snap),
+            });
+        }
+        // Telemetry per peer: a message due on several peers is built once.
+        let mut due: Vec<(PeerId, u32)> = Vec::new();
+        let mut ids = Vec::new();
+        for p in self.links.peer_ids() {
+            ids.clear();
+            self.schedules
+                .entry(p)
+                .or_default()
+                .due(snap.t_us, &mut ids);
+            due.extend(ids.iter().map(|&id| (p, id)));
+        }
+        due.sort_by_key(|&(p, id)| (id, p));
+        let mut built: Option<(u32, Option<MavMessage>)> = None;
+        for (p, id) in due {
+            if built.as_ref().is_none_or(|(b, _)| *b != id) {
+                built = Some((id, telemetry::build(id, snap, self.ids.system)));
+            }
+            if let Some((_, Some(msg))) = &built {
+                self.replies.push(Reply {
+                    peer: p,
+                    msg: msg.clone(),
+                });
+            }
+        }
+        self.flush_replies();
+    }
+
+    fn flush_replies(&mut self) {
+        let replies = std::mem::take(&mut self.replies);
+        for r in &replies {
+            let frame = if r.peer == ALL_PEERS {
+                self.links.broadcast(&r.msg)
+            } else {
+                self.links.send(r.peer, &r.msg)
+            };
+            if let (Some(t), Some(f)) = (self.tlog.as_mut(), frame) {
+                t.record(tlog::unix_us_now(), &f);
+            }
+        }
+        self.replies = replies;
+        self.replies.clear();
+        for f in self.links.take_received_frames() {
+            if let Some(t) = self.tlog.as_mut() {
+                t.record(tlog::unix_us_now(), &f);
+            }
+        }
+    }
+
+    /// Flushes the logs (at exit, and they are line-buffered otherwise).
+    pub fn flush(&mut self) {
+        if let Some(f) = self.events.as_mut() {
+            let _ = f.flush();
+        }
+        if let Some(t) = self.tlog.as_mut() {
+            let _ = t.flush();
+        }
+    }
+}
+
+impl Drop for Gcs {
+    fn drop(&mut self) {
+        self.flush();
     }
 }

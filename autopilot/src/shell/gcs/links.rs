@@ -1,0 +1,627 @@
+//! Ground-station sockets: UDP links that send to a configured address and
+//! answer every peer that sends to them (PX4 SITL's 14550 / 14540 links), and a
+//! TCP server (5760 + 10·instance) for tools that connect.
+//!
+//! Every socket is non-blocking and polled once per control tick, so the
+//! single-threaded lockstep loop never waits on a ground station. Each remote
+//! (a UDP address on one link, or one TCP connection) is a peer with a stable
+//! [`PeerId`]; replies go to the peer a request came from, telemetry to all.
+//! Frames are parsed by the `mavlink` crate (v1 and v2); a frame whose CRC is
+//! right but whose payload the common dialect cannot decode (an enum value it
+//! does not know, e.g. a MAV_CMD from another dialect) is handed on raw so the
+//! router can still answer it (COMMAND_ACK UNSUPPORTED).
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+use std::collections::VecDeque;
+use std::io::{self, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+
+/// A remote ground station.
+pub type PeerId = usize;
+
+/// Most peers remembered per UDP link; the least recently heard is dropped.
+const MAX_UDP_PEERS: usize = 16;
+/// Most TCP connections at once; more are refused (closed at once).
+const MAX_TCP_PEERS: usize = 8;
+/// Most bytes read per socket per poll (bounds the work of one tick).
+const MAX_READ_PER_POLL: usize = 64 * 1024;
+
+/// One received message.
+#[derive(Debug, Clone)]
+pub struct Incoming {
+    pub peer: PeerId,
+    pub header: MavHeader,
+    pub msg: Decoded,
+}
+
+/// A decoded message, or the raw payload of one the dialect could not decode.
+#[derive(Debug, Clone)]
+pub enum Decoded {
+    Msg(MavMessage),
+    Raw { msg_id: u32, payload: Vec<u8> },
+}
+
+/// Link counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkCounters {
+    pub rx_msgs: u64,
+    /// Frames dropped: bad CRC, garbage, truncated.
+    pub rx_bad: u64,
+    pub tx_msgs: u64,
+    pub tx_errors: u64,
+}
+
+/// Where a link endpoint is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkSpec {
+    /// Send to this address (and answer whoever sends to our port).
+    UdpOut(SocketAddr),
+    /// Listen on this address (answer whoever sends to it).
+    UdpIn(SocketAddr),
+}
+
+impl std::str::FromStr for LinkSpec {
+    type Err = String;
+    /// `udpout:HOST:PORT`, `udpin:HOST:PORT`, or bare `HOST:PORT` (udpout).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, rest) = match s.split_once(':') {
+            Some((k @ ("udpout" | "udpin" | "udp"), r)) => (k, r),
+            _ => ("udpout", s),
+        };
+        let addr = std::net::ToSocketAddrs::to_socket_addrs(rest)
+            .map_err(|e| format!("'{s}': {e}"))?
+            .find(|a| a.is_ipv4())
+            .ok_or_else(|| format!("'{s}': no IPv4 address"))?;
+        Ok(match kind {
+            "udpin" => LinkSpec::UdpIn(addr),
+            _ => LinkSpec::UdpOut(addr),
+        })
+    }
+}
+
+struct UdpLink {
+    socket: UdpSocket,
+    /// The configured destination (udpout), always a peer.
+    fixed: Option<SocketAddr>,
+    /// Peers of this link: (address, id, last heard: poll counter).
+    peers: Vec<(SocketAddr, PeerId, u64)>,
+}
+
+/// A byte queue the crate's frame decoder reads from; empty reads WouldBlock,
+/// so a partial frame stays buffered in the decoder until the rest arrives.
+#[derive(Default)]
+struct Feed(VecDeque<u8>);
+
+impl Read for Feed {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        if self.0.is_empty() {
+            return Err(io::ErrorKind::WouldBlock.into());
+        }
+        let n = buf.len().min(self.0.len());
+        for (b, x) in buf.iter_mut().zip(self.0.drain(..n)) {
+            *b = x;
+        }
+        Ok(n)
+    }
+}
+
+struct TcpPeer {
+    stream: TcpStream,
+    reader: mavlink::MavlinkReader<Feed>,
+    id: PeerId,
+    open: bool,
+}
+
+/// What a peer is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PeerAddr {
+    Udp { link: usize, addr: SocketAddr },
+    Tcp,
+}
+
+/// All ground-station sockets.
+pub struct Links {
+    udp: Vec<UdpLink>,
+    listener: Option<TcpListener>,
+    tcp: Vec<TcpPeer>,
+    peers: Vec<Option<PeerAddr>>,
+    polls: u64,
+    header: MavHeader,
+    counters: LinkCounters,
+    /// Frames received since the last [`Links::take_received_frames`] (the
+    /// telemetry log records them).
+    received: Vec<Vec<u8>>,
+}
+
+fn decode(raw: &mavlink::MAVLinkMessageRaw) -> Decoded {
+    let version = match raw {
+        mavlink::MAVLinkMessageRaw::V1(_) => MavlinkVersion::V1,
+        mavlink::MAVLinkMessageRaw::V2(_) => MavlinkVersion::V2,
+    };
+    match MavMessage::parse(version, raw.message_id(), raw.payload()) {
+        Ok(m) => Decoded::Msg(m),
+        Err(_) => Decoded::Raw {
+            msg_id: raw.message_id(),
+            payload: raw.payload().to_vec(),
+        },
+    }
+}
+
+fn header_of(raw: &mavlink::MAVLinkMessageRaw) -> MavHeader {
+    MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    }
+}
+
+fn raw_bytes(raw: &mavlink::MAVLinkMessageRaw) -> &[u8] {
+    match raw {
+        mavlink::MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
+        mavlink::MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
+    }
+}
+
+impl Links {
+    /// Binds the UDP links and the TCP server. A link that cannot bind is an
+    /// error naming it (the operator asked for it).
+    pub fn open(
+        specs: &[LinkSpec],
+        tcp_port: Option<u16>,
+        system_id: u8,
+        component_id: u8,
+    ) -> io::Result<Self> {
+        let mut udp = Vec::new();
+        let mut peers = Vec::new();
+        for spec in specs {
+            let (socket, fixed) = match spec {
+                LinkSpec::UdpOut(a) => (UdpSocket::bind("0.0.0.0:0")?, Some(*a)),
+                LinkSpec::UdpIn(a) => (
+                    UdpSocket::bind(a).map_err(|e| {
+                        io::Error::new(e.kind(), format!("cannot listen on udp {a}: {e}"))
+                    })?,
+                    None,
+                ),
+            };
+            socket.set_nonblocking(true)?;
+            let mut link = UdpLink {
+                socket,
+                fixed,
+                peers: Vec::new(),
+            };
+            if let Some(a) = fixed {
+                let id = peers.len();
+                peers.push(Some(PeerAddr::Udp {
+                    link: udp.len(),
+                    addr: a,
+                }));
+                link.peers.push((a, id, u64::MAX));
+            }
+            udp.push(link);
+        }
+        let listener = match tcp_port {
+            Some(p) => {
+                let l = TcpListener::bind(("0.0.0.0", p)).map_err(|e| {
+                    io::Error::new(e.kind(), format!("cannot listen on tcp port {p}: {e}"))
+                })?;
+                l.set_nonblocking(true)?;
+                Some(l)
+            }
+            None => None,
+        };
+        Ok(Self {
+            udp,
+            listener,
+            tcp: Vec::new(),
+            peers,
+            polls: 0,
+            header: MavHeader {
+                system_id: system_id.into(),
+                component_id,
+                sequence: 0,
+            },
+            counters: LinkCounters::default(),
+            received: Vec::new(),
+        })
+    }
+
+    /// The local address of UDP link `i` (tests bind ephemeral ports).
+    pub fn udp_local_addr(&self, i: usize) -> Option<SocketAddr> {
+        self.udp.get(i).and_then(|l| l.socket.local_addr().ok())
+    }
+
+    pub fn tcp_local_addr(&self) -> Option<SocketAddr> {
+        self.listener.as_ref().and_then(|l| l.local_addr().ok())
+    }
+
+    pub fn counters(&self) -> LinkCounters {
+        self.counters
+    }
+
+    /// Peers currently known (for telemetry fan-out).
+    pub fn peer_ids(&self) -> Vec<PeerId> {
+        self.peers
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.map(|_| i))
+            .collect()
+    }
+
+    fn new_peer(&mut self, addr: PeerAddr) -> PeerId {
+        // Reuse a freed slot so ids stay small.
+        if let Some(i) = self.peers.iter().position(Option::is_none) {
+            self.peers[i] = Some(addr);
+            return i;
+        }
+        self.peers.push(Some(addr));
+        self.peers.len() - 1
+    }
+
+    /// Reads everything waiting on every socket.
+    pub fn poll(&mut self, out: &mut Vec<Incoming>) {
+        self.polls += 1;
+        let mut buf = [0u8; 2048];
+        for li in 0..self.udp.len() {
+            let mut read = 0usize;
+            while read < MAX_READ_PER_POLL {
+                let (n, from) = match self.udp[li].socket.recv_from(&mut buf) {
+                    Ok(x) => x,
+                    // WouldBlock: nothing more. ConnectionRefused (an ICMP
+                    // port-unreachable from a peer that went away) and other
+                    // errors are not fatal either: try again next tick.
+                    Err(_) => break,
+                };
+                read += n;
+                let peer = self.udp_peer(li, from);
+                let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
+                loop {
+                    match reader.read_any_raw_message::<MavMessage>() {
+                        Ok(raw) => {
+                            self.counters.rx_msgs += 1;
+                            self.received.push(raw_bytes(&raw).to_vec());
+                            out.push(Incoming {
+                                peer,
+                                header: header_of(&raw),
+                                msg: decode(&raw),
+                            });
+                        }
+                        Err(mavlink::error::MessageReadError::Io(_)) => break,
+                        Err(_) => self.counters.rx_bad += 1,
+                    }
+                }
+            }
+        }
+        self.accept_tcp();
+        for ti in 0..self.tcp.len() {
+            let mut read = 0usize;
+            while read < MAX_READ_PER_POLL {
+                match self.tcp[ti].stream.read(&mut buf) {
+                    Ok(0) => {
+                        self.tcp[ti].open = false;
+                        break;
+                    }
+                    Ok(n) => {
+                        read += n;
+                        self.tcp[ti].reader.get_mut().0.extend(&buf[..n]);
+                    }
+                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                    Err(_) => {
+                        self.tcp[ti].open = false;
+                        break;
+                    }
+                }
+            }
+            let id = self.tcp[ti].id;
+            loop {
+                match self.tcp[ti].reader.read_any_raw_message::<MavMessage>() {
+                    Ok(raw) => {
+                        self.counters.rx_msgs += 1;
+                        self.received.push(raw_bytes(&raw).to_vec());
+                        out.push(Incoming {
+                            peer: id,
+                            header: header_of(&raw),
+                            msg: decode(&raw),
+                        });
+                    }
+                    Err(mavlink::error::MessageReadError::Io(_)) => break,
+                    Err(_) => self.counters.rx_bad += 1,
+                }
+            }
+        }
+        self.drop_closed_tcp();
+    }
+
+    fn udp_peer(&mut self, li: usize, from: SocketAddr) -> PeerId {
+        let polls = self.polls;
+        if let Some(p) = self.udp[li].peers.iter_mut().find(|p| p.0 == from) {
+            if p.2 != u64::MAX {
+                p.2 = polls;
+            }
+            return p.1;
+        }
+        if self.udp[li].peers.len() >= MAX_UDP_PEERS {
+            // Forget the least recently heard peer (never the fixed one).
+            if let Some(k) = self.udp[li]
+                .peers
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.2 != u64::MAX)
+                .min_by_key(|(_, p)| p.2)
+                .map(|(k, _)| k)
+            {
+                let (_, old, _) = self.udp[li].peers.remove(k);
+                if let Some(slot) = self.peers.get_mut(old) {
+                    *slot = None;
+                }
+            }
+        }
+        let id = self.new_peer(PeerAddr::Udp {
+            link: li,
+            addr: from,
+        });
+        self.udp[li].peers.push((from, id, polls));
+        id
+    }
+
+    fn accept_tcp(&mut self) {
+        loop {
+            let Some(listener) = &self.listener else {
+                return;
+            };
+            let Ok((stream, _)) = listener.accept() else {
+                return;
+            };
+            if self.tcp.len() >= MAX_TCP_PEERS
+                || stream.set_nonblocking(true).is_err()
+                || stream.set_nodelay(true).is_err()
+            {
+                continue; // dropped: closes the connection
+            }
+            let id = self.new_peer(PeerAddr::Tcp);
+            self.tcp.push(TcpPeer {
+                stream,
+                reader: mavlink::MavlinkReader::new(Feed::default()),
+                id,
+                open: true,
+            });
+        }
+    }
+
+    fn drop_closed_tcp(&mut self) {
+        let peers = &mut self.peers;
+        self.tcp.retain(|t| {
+            if !t.open {
+                if let Some(slot) = peers.get_mut(t.id) {
+                    *slot = None;
+                }
+            }
+            t.open
+        });
+    }
+
+    fn encode(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
+        let mut buf = Vec::with_capacity(64);
+        let ok = mavlink::write_v2_msg(&mut buf, self.header, msg).is_ok();
+        self.header.sequence = self.header.sequence.wrapping_add(1);
+        if !ok {
+            self.counters.tx_errors += 1;
+            return None;
+        }
+        Some(buf)
+    }
+
+    fn send_bytes(&mut self, peer: PeerId, bytes: &[u8]) {
+        let ok = match self.peers.get(peer).copied().flatten() {
+            Some(PeerAddr::Udp { link, addr }) => self
+                .udp
+                .get(link)
+                .is_some_and(|l| l.socket.send_to(bytes, addr).is_ok()),
+            Some(PeerAddr::Tcp) => match self.tcp.iter_mut().find(|t| t.id == peer) {
+                // A full send buffer drops the frame rather than block the loop.
+                Some(t) => match t.stream.write(bytes) {
+                    Ok(n) if n == bytes.len() => true,
+                    Ok(_) => false,
+                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => false,
+                    Err(_) => {
+                        t.open = false;
+                        false
+                    }
+                },
+                None => false,
+            },
+            None => false,
+        };
+        if ok {
+            self.counters.tx_msgs += 1;
+        } else {
+            self.counters.tx_errors += 1;
+        }
+    }
+
+    /// Sends `msg` to one peer; returns the frame (for the telemetry log).
+    pub fn send(&mut self, peer: PeerId, msg: &MavMessage) -> Option<Vec<u8>> {
+        let b = self.encode(msg)?;
+        self.send_bytes(peer, &b);
+        Some(b)
+    }
+
+    /// Sends `msg` to every peer (one sequence number: it is one message).
+    pub fn broadcast(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
+        let b = self.encode(msg)?;
+        for p in self.peer_ids() {
+            self.send_bytes(p, &b);
+        }
+        Some(b)
+    }
+
+    /// The frames received since the last call, in arrival order.
+    pub fn take_received_frames(&mut self) -> Vec<Vec<u8>> {
+        std::mem::take(&mut self.received)
+    }
+
+    /// Flushes nothing (datagrams and unbuffered TCP) but drops closed peers.
+    pub fn maintain(&mut self) {
+        self.drop_closed_tcp();
+    }
+}
+
+/// Message id of a decoded message or a raw one.
+pub fn msg_id(d: &Decoded) -> u32 {
+    match d {
+        Decoded::Msg(m) => m.message_id(),
+        Decoded::Raw { msg_id, .. } => *msg_id,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::*;
+    use std::time::{Duration, Instant};
+
+    fn hb() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn frame(msg: &MavMessage, v1: bool) -> Vec<u8> {
+        let h = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 7,
+        };
+        let mut b = Vec::new();
+        if v1 {
+            mavlink::write_v1_msg(&mut b, h, msg).unwrap();
+        } else {
+            mavlink::write_v2_msg(&mut b, h, msg).unwrap();
+        }
+        b
+    }
+
+    fn poll_until(links: &mut Links, n: usize) -> Vec<Incoming> {
+        let mut v = Vec::new();
+        let t0 = Instant::now();
+        while v.len() < n && t0.elapsed() < Duration::from_secs(2) {
+            links.poll(&mut v);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        v
+    }
+
+    #[test]
+    fn udp_answers_the_sender_and_counts_garbage() {
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let spec = LinkSpec::UdpOut(gcs.local_addr().unwrap());
+        let mut links = Links::open(&[spec], None, 1, 1).unwrap();
+        let port = links.udp_local_addr(0).unwrap().port();
+        // A second ground station that sends first.
+        let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+        other
+            .send_to(&frame(&hb(), true), ("127.0.0.1", port))
+            .unwrap();
+        other
+            .send_to(b"\xfd\x09garbage", ("127.0.0.1", port))
+            .unwrap();
+        let mut both = frame(&hb(), false);
+        both.extend(frame(&hb(), false));
+        other.send_to(&both, ("127.0.0.1", port)).unwrap();
+        let got = poll_until(&mut links, 3);
+        assert_eq!(got.len(), 3, "v1 + two v2 frames in one datagram");
+        assert!(got.iter().all(|m| m.peer == got[0].peer));
+        assert_eq!(got[0].header.system_id, 255);
+        assert!(links.counters().rx_bad >= 1);
+        assert_eq!(links.peer_ids().len(), 2, "fixed peer + the sender");
+        links.send(got[0].peer, &hb());
+        other
+            .set_read_timeout(Some(Duration::from_secs(2)))
+            .unwrap();
+        let mut b = [0u8; 300];
+        let (n, _) = other.recv_from(&mut b).unwrap();
+        assert_eq!(b[0], 0xfd, "answers in MAVLink 2");
+        assert!(n > 12);
+        // The fixed peer hears broadcasts.
+        links.broadcast(&hb());
+        gcs.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        assert!(gcs.recv_from(&mut b).is_ok());
+    }
+
+    #[test]
+    fn tcp_reassembles_split_frames() {
+        let mut links = Links::open(&[], Some(0), 1, 1).unwrap();
+        let addr = links.tcp_local_addr().unwrap();
+        let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
+        let f = frame(&hb(), false);
+        c.write_all(&f[..5]).unwrap();
+        let got = poll_until(&mut links, 1);
+        assert!(got.is_empty() || got.len() == 1);
+        c.write_all(&f[5..]).unwrap();
+        let mut got2 = got;
+        got2.extend(poll_until(&mut links, 1));
+        assert_eq!(got2.len(), 1);
+        links.send(got2[0].peer, &hb());
+        c.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let mut b = [0u8; 64];
+        assert!(c.read(&mut b).unwrap() > 0);
+        drop(c);
+        let _ = poll_until(&mut links, 1);
+        assert!(links.peer_ids().is_empty(), "closed connection forgotten");
+    }
+
+    #[test]
+    fn undecodable_enum_is_passed_raw() {
+        // COMMAND_LONG with command 50000 (no such MAV_CMD in common).
+        let mut msg = COMMAND_LONG_DATA::default();
+        msg.target_system = 1;
+        let mut b = frame(&MavMessage::COMMAND_LONG(msg), false);
+        // Patch the command field (payload offset 28) and recompute the CRC.
+        let payload_len = b[1] as usize;
+        let mut payload = vec![0u8; 33];
+        payload[..payload_len].copy_from_slice(&b[10..10 + payload_len]);
+        payload[28..30].copy_from_slice(&50000u16.to_le_bytes());
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        let _ = &mut raw;
+        b.clear();
+        // Build by hand only in this test: a frame our dialect cannot decode.
+        let len = payload.iter().rposition(|&x| x != 0).map_or(1, |p| p + 1);
+        let mut f = vec![0xfd, len as u8, 0, 0, 3, 255, 190, 76, 0, 0];
+        f.extend(&payload[..len]);
+        let crc = mavlink::calculate_crc(&f[1..], COMMAND_LONG_DATA::EXTRA_CRC);
+        f.extend(crc.to_le_bytes());
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut links =
+            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let port = links.udp_local_addr(0).unwrap().port();
+        gcs.send_to(&f, ("127.0.0.1", port)).unwrap();
+        let got = poll_until(&mut links, 1);
+        assert_eq!(got.len(), 1);
+        match &got[0].msg {
+            Decoded::Raw { msg_id, payload } => {
+                assert_eq!(*msg_id, 76);
+                assert_eq!(u16::from_le_bytes([payload[28], payload[29]]), 50000);
+            }
+            other => panic!("decoded as {other:?}"),
+        }
+    }
+
+    #[test]
+    fn link_spec_parses() {
+        assert_eq!(
+            "udpout:127.0.0.1:14550".parse::<LinkSpec>(),
+            Ok(LinkSpec::UdpOut("127.0.0.1:14550".parse().unwrap()))
+        );
+        assert_eq!(
+            "udpin:0.0.0.0:14551".parse::<LinkSpec>(),
+            Ok(LinkSpec::UdpIn("0.0.0.0:14551".parse().unwrap()))
+        );
+        assert!("udpout:nohost".parse::<LinkSpec>().is_err());
+    }
+}
