@@ -4,21 +4,26 @@
 //! reports, and returns the set-point, the phase and whether the motors may
 //! run. No clocks, no I/O: the caller owns time.
 //!
+//! A [`Plan`] is the sequence `[Takeoff, Track, Land]`
+//! ([`Sequence::from_plan`]) and `MissionRunner` is a
+//! [`SequenceRunner`] flying it from t = 0: the take-off, transfer, tracking
+//! and landing logic lives there once (the module docs of
+//! [`crate::sequence`] describe each leg). For a plan that gives:
+//!
 //! Phases (Appendix B phase numbers as B1–B3):
 //! - **Takeoff** (B1): a rest-to-rest quintic climb from the start to
 //!   (start_x, start_y, `height_m`), peak speed `climb_rate_mps`, then a hold
 //!   of that hover point. The hover clock starts at the first update after
-//!   the climb at which |p − p_hover| ≤ `tolerance_m` (from `obs.pos_m`) and is
-//!   not reset afterwards; a vehicle that never gets within tolerance stays in
-//!   Takeoff (the safe outcome).
+//!   the climb at which |p − p_hover| ≤ `tolerance_m` (from `obs.pos_m`), or
+//!   `settle_timeout_s` after the climb end, and is not reset afterwards.
 //! - **Transfer** (B1): from the hover point to the trajectory's start state.
-//!   Smooth: a [`Transfer`] quintic ending on the start position, velocity and
-//!   acceleration (a moving trajectory cannot be "held" at its start), then
-//!   Track begins at once. Step (the lab's way): the set-point jumps to the
-//!   start point and holds it `settle_s`, then Track begins (with a velocity
-//!   step if the trajectory moves). The heading turns the short way, so the
-//!   transfer's first heading may differ from the hover heading by a multiple
-//!   of 2π (same physical heading).
+//!   Smooth: a [`crate::Transfer`] quintic ending on the start position,
+//!   velocity and acceleration (a moving trajectory cannot be "held" at its
+//!   start), then Track begins at once. Step (the lab's way): the set-point
+//!   jumps to the start point and holds it `settle_s`, then Track begins (with
+//!   a velocity step if the trajectory moves). The heading turns the short
+//!   way, so the transfer's first heading may differ from the hover heading
+//!   by a multiple of 2π (same physical heading).
 //! - **Track** (B2): `trajectory.sample(t − t_track_start)` for `duration_s`.
 //! - **Land** (B3): at the first update in Land the landing point is fixed from
 //!   the observation, (p_x + v_x·T_p, p_y + v_y·T_p, p_z) with T_p =
@@ -38,9 +43,9 @@
 //! one update can pass through several phases if time jumps. Times that go
 //! backwards or are not finite are replaced by the last good time.
 
-use crate::flat::{FlatOutput, Trajectory};
-use crate::plan::{Phase, Plan, TransferMode};
-use crate::transfer::{Transfer, QUINTIC_PEAK_SPEED};
+use crate::flat::FlatOutput;
+use crate::plan::{Phase, Plan};
+use crate::sequence::{Sequence, SequenceRunner};
 use crate::validate::PlanError;
 use nalgebra::Vector3;
 
@@ -68,48 +73,29 @@ pub struct MissionCommand {
     pub landing_point_m: Option<Vector3<f64>>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum State {
-    Takeoff {
-        hover_since_s: Option<f64>,
-    },
-    Transfer {
-        since_s: f64,
-    },
-    Track {
-        since_s: f64,
-    },
-    Land {
-        since_s: f64,
-        point_m: Vector3<f64>,
-        yaw_rad: f64,
-    },
-    Done {
-        setpoint: FlatOutput,
-        point_m: Vector3<f64>,
-    },
-}
-
 /// Runs a [`Plan`]; see the module docs.
 #[derive(Debug, Clone)]
 pub struct MissionRunner {
     plan: Plan,
-    climb: Transfer,
-    transfer: Option<Transfer>,
-    track_start: FlatOutput,
-    state: State,
-    last_t_s: f64,
+    seq: SequenceRunner,
 }
 
-/// Most phase changes one update can make (Takeoff hover start, Transfer,
-/// Track, Land, Done): bounds the loop in `update`.
-const MAX_TRANSITIONS_PER_UPDATE: usize = 6;
-
-fn prefixed(e: PlanError) -> PlanError {
-    PlanError {
-        key: format!("plan.{}", e.key),
-        ..e
-    }
+/// A sequence key (`legs[1].transfer.max_speed_mps`) as the plan's mission
+/// file spells it (`plan.transfer.max_speed_mps`), so errors read the same
+/// whichever layer found them. The legs are those of [`Sequence::from_plan`].
+fn plan_key(e: PlanError) -> PlanError {
+    const LEG_TO_PLAN: [(&str, &str); 5] = [
+        ("legs[0].", "plan.takeoff."),
+        ("legs[1].transfer.", "plan.transfer."),
+        ("legs[1].track.", "plan.track."),
+        ("legs[2].spec.", "plan.land."),
+        ("legs[2].transfer.", "plan.transfer."),
+    ];
+    let key = LEG_TO_PLAN
+        .iter()
+        .find_map(|(leg, plan)| e.key.strip_prefix(leg).map(|rest| format!("{plan}{rest}")))
+        .unwrap_or_else(|| e.key.clone());
+    PlanError { key, ..e }
 }
 
 impl MissionRunner {
@@ -129,80 +115,30 @@ impl MissionRunner {
             ));
         }
         let start = FlatOutput::hold(start_pos_m, start_yaw_rad);
-        let hover = FlatOutput::hold(
-            Vector3::new(start_pos_m.x, start_pos_m.y, plan.takeoff.height_m),
-            start_yaw_rad,
-        );
-        // Peak speed of a rest-to-rest quintic is 1.875·Δh/T (transfer docs).
-        let climb_s = QUINTIC_PEAK_SPEED * (plan.takeoff.height_m - start_pos_m.z)
-            / plan.takeoff.climb_rate_mps;
-        let climb = Transfer::new(&start, &hover, climb_s).map_err(|e| PlanError {
-            key: "plan.takeoff.climb_rate_mps".into(),
-            ..e
-        })?;
-        let track_start = plan.track.trajectory.start();
-        let transfer = match plan.transfer.mode {
-            TransferMode::Step => None,
-            TransferMode::Smooth => Some(
-                match plan.transfer.duration_s {
-                    Some(d) => Transfer::new(&hover, &track_start, d),
-                    None => Transfer::with_limits(&hover, &track_start, &plan.transfer.limits()),
-                }
-                .map_err(prefixed)?,
-            ),
-        };
-        Ok(Self {
-            plan,
-            climb,
-            transfer,
-            track_start,
-            state: State::Takeoff {
-                hover_since_s: None,
-            },
-            last_t_s: 0.0,
-        })
+        let seq = SequenceRunner::new(Sequence::from_plan(&plan), start, 0.0).map_err(plan_key)?;
+        Ok(Self { plan, seq })
     }
 
     /// Advance to mission time `t_s` (s since start, non-decreasing) given
     /// the observation, and return the command.
     pub fn update(&mut self, t_s: f64, obs: &VehicleObs) -> MissionCommand {
-        let t = if t_s.is_finite() && t_s > self.last_t_s {
-            t_s
-        } else {
-            self.last_t_s
-        };
-        self.last_t_s = t;
-        for _ in 0..MAX_TRANSITIONS_PER_UPDATE {
-            match self.next_state(t, obs) {
-                Some(s) => self.state = s,
-                None => break,
-            }
-        }
+        let c = self.seq.update(t_s, obs);
         MissionCommand {
-            setpoint: self.setpoint_in(&self.state, t),
-            phase: self.phase(),
-            motors_on: !matches!(self.state, State::Done { .. }),
-            landing_point_m: self.landing_point_m(),
+            setpoint: c.setpoint,
+            phase: c.phase,
+            motors_on: c.motors_on,
+            landing_point_m: c.landing_point_m,
         }
     }
 
     /// Current phase.
     pub fn phase(&self) -> Phase {
-        match self.state {
-            State::Takeoff { .. } => Phase::Takeoff,
-            State::Transfer { .. } => Phase::Transfer,
-            State::Track { .. } => Phase::Track,
-            State::Land { .. } => Phase::Land,
-            State::Done { .. } => Phase::Done,
-        }
+        self.seq.phase()
     }
 
     /// The landing point, fixed at the first update in Land.
     pub fn landing_point_m(&self) -> Option<Vector3<f64>> {
-        match self.state {
-            State::Land { point_m, .. } | State::Done { point_m, .. } => Some(point_m),
-            _ => None,
-        }
+        self.seq.landing_point_m()
     }
 
     /// The plan being run.
@@ -212,130 +148,42 @@ impl MissionRunner {
 
     /// Duration of the takeoff climb (before the hover), s.
     pub fn climb_duration_s(&self) -> f64 {
-        self.climb.duration_s()
+        // Leg 0 always has its climb (the plan starts below the hover height).
+        self.seq.path_duration_s(0).unwrap_or(0.0)
     }
 
     /// Duration of the Transfer phase, s: the quintic's in smooth mode,
     /// `settle_s` in step mode.
     pub fn transfer_duration_s(&self) -> f64 {
-        match &self.transfer {
-            Some(tr) => tr.duration_s(),
-            None => self.plan.transfer.settle_s,
-        }
+        self.seq.path_duration_s(1).unwrap_or(0.0)
     }
 
     /// The trajectory's start state (where Transfer ends).
     pub fn track_start(&self) -> FlatOutput {
-        self.track_start
-    }
-
-    /// The state after `self.state` at time `t`, if it changes.
-    fn next_state(&self, t: f64, obs: &VehicleObs) -> Option<State> {
-        let plan = &self.plan;
-        match self.state {
-            State::Takeoff {
-                hover_since_s: None,
-            } => {
-                let hover = self.climb.end().pos_m;
-                let within = (obs.pos_m - hover).norm() <= plan.takeoff.tolerance_m;
-                let climbed = self.climb.duration_s();
-                let timed_out = t >= climbed + plan.takeoff.settle_timeout_s;
-                (t >= climbed && (within || timed_out)).then_some(State::Takeoff {
-                    hover_since_s: Some(t),
-                })
-            }
-            State::Takeoff {
-                hover_since_s: Some(h),
-            } => {
-                let end = h + plan.takeoff.hover_s;
-                (t >= end).then_some(State::Transfer { since_s: end })
-            }
-            State::Transfer { since_s } => {
-                let end = since_s + self.transfer_duration_s();
-                (t >= end).then_some(State::Track { since_s: end })
-            }
-            State::Track { since_s } => {
-                if t < since_s + plan.track.duration_s {
-                    return None;
-                }
-                let last = plan.track.trajectory.sample(plan.track.duration_s);
-                Some(State::Land {
-                    since_s: t,
-                    point_m: self.landing_point(obs, &last),
-                    yaw_rad: last.yaw_rad,
-                })
-            }
-            State::Land {
-                since_s, point_m, ..
-            } => {
-                let (_, at_final) = self.land_height(since_s, point_m.z, t);
-                let low = at_final && obs.pos_m.z < plan.land.motors_off_height_m;
-                (obs.landed || low).then(|| State::Done {
-                    setpoint: self.setpoint_in(&self.state, t),
-                    point_m,
-                })
-            }
-            State::Done { .. } => None,
-        }
-    }
-
-    /// (p_xy + v_xy·T_p, p_z) from `obs`, or from the last commanded state
-    /// `last` if the observation (or the result) is not finite. The height is
-    /// raised to `final_height_m` if below it.
-    fn landing_point(&self, obs: &VehicleObs, last: &FlatOutput) -> Vector3<f64> {
-        let tp = self.plan.land.prediction_s;
-        let predict = |p: &Vector3<f64>, v: &Vector3<f64>| {
-            Vector3::new(
-                p.x + v.x * tp,
-                p.y + v.y * tp,
-                p.z.max(self.plan.land.final_height_m),
-            )
-        };
-        let from_obs = predict(&obs.pos_m, &obs.vel_mps);
-        if from_obs.iter().all(|x| x.is_finite()) {
-            from_obs
-        } else {
-            predict(&last.pos_m, &last.vel_mps)
-        }
-    }
-
-    /// Height set-point in Land and whether it has reached the final height:
-    /// z = max(z₀ − k·step, z_final), k = ⌊(t − t_land)/interval⌋.
-    fn land_height(&self, since_s: f64, start_height_m: f64, t: f64) -> (f64, bool) {
-        let l = &self.plan.land;
-        let k = ((t - since_s) / l.step_interval_s).floor().max(0.0);
-        let z = start_height_m - k * l.step_m;
-        (z.max(l.final_height_m), z <= l.final_height_m)
-    }
-
-    /// The set-point of `state` at time `t`.
-    fn setpoint_in(&self, state: &State, t: f64) -> FlatOutput {
-        match *state {
-            State::Takeoff { .. } => self.climb.sample(t),
-            State::Transfer { since_s } => match &self.transfer {
-                Some(tr) => tr.sample(t - since_s),
-                None => FlatOutput::hold(self.track_start.pos_m, self.track_start.yaw_rad),
-            },
-            State::Track { since_s } => self.plan.track.trajectory.sample(t - since_s),
-            State::Land {
-                since_s,
-                point_m,
-                yaw_rad,
-            } => {
-                let (z, _) = self.land_height(since_s, point_m.z, t);
-                FlatOutput::hold(Vector3::new(point_m.x, point_m.y, z), yaw_rad)
-            }
-            State::Done { setpoint, .. } => setpoint,
-        }
+        self.plan.track.trajectory.start()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plan::{LandSpec, TakeoffSpec, TrackSpec, TransferSpec};
+    use crate::plan::{LandSpec, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
+    use crate::sequence::Stage;
     use crate::trajectory::{Circle, Hold, Lissajous, TrajectorySpec};
     use proptest::prelude::*;
+
+    /// Where the runner is: the leg of `Sequence::from_plan` and its stage.
+    type State = (usize, Stage);
+
+    impl MissionRunner {
+        fn state(&self) -> State {
+            (self.seq.leg, self.seq.stage)
+        }
+
+        fn setpoint_in(&self, state: &State, t: f64) -> FlatOutput {
+            self.seq.setpoint_in(state.0, &state.1, t)
+        }
+    }
 
     /// Update period of the synthetic loop, s.
     const DT_S: f64 = 0.01;
@@ -384,14 +232,14 @@ mod tests {
         let n = (t_end_s / DT_S).round() as usize;
         for i in 0..=n {
             let t = i as f64 * DT_S;
-            let before = runner.state;
+            let before = runner.state();
             let cmd = runner.update(t, &obs);
             if runner.phase()
                 != cmds
                     .last()
                     .map_or(Phase::Takeoff, |c: &(f64, MissionCommand)| c.1.phase)
             {
-                changes.push((t, before, runner.state));
+                changes.push((t, before, runner.state()));
             }
             obs = follow(&cmd.setpoint);
             cmds.push((t, cmd));
@@ -422,11 +270,12 @@ mod tests {
             .iter()
             .map(|c| c.2)
             .map(|s| match s {
-                State::Takeoff { .. } => Phase::Takeoff,
-                State::Transfer { .. } => Phase::Transfer,
-                State::Track { .. } => Phase::Track,
-                State::Land { .. } => Phase::Land,
-                State::Done { .. } => Phase::Done,
+                (0, _) => Phase::Takeoff,
+                (1, Stage::Transfer { .. }) => Phase::Transfer,
+                (1, Stage::Track { .. }) => Phase::Track,
+                (2, Stage::Land { .. }) => Phase::Land,
+                (3, Stage::Done { .. }) => Phase::Done,
+                other => panic!("unexpected state {other:?}"),
             })
             .collect();
         assert_eq!(
@@ -481,12 +330,12 @@ mod tests {
             assert_eq!(run.changes.len(), 4);
             let r = &run.runner;
             for (t, old, new) in &run.changes {
-                let switch_s = match *new {
-                    State::Transfer { since_s } | State::Track { since_s } => since_s,
+                let switch_s = match new.1 {
+                    Stage::Transfer { since_s } | Stage::Track { since_s } => since_s,
                     _ => *t,
                 };
-                match new {
-                    State::Transfer { .. } | State::Track { .. } => {
+                match new.1 {
+                    Stage::Transfer { .. } | Stage::Track { .. } => {
                         // Left limit (1e-10 s before; |v| ≤ 1.1 m/s moves it
                         // ≤ 1.1e-10 m) against the new segment's start.
                         let left = r.setpoint_in(old, switch_s - 1e-10);
@@ -502,7 +351,7 @@ mod tests {
                         let dyaw = (right.yaw_rad - left.yaw_rad).abs();
                         assert!(dyaw < 1e-9, "yaw jump {dyaw:e}");
                     }
-                    State::Land { point_m, .. } => {
+                    Stage::Land { point_m, .. } => {
                         // The paper's scheme jumps by v_xy·T_p (0.5 s): check
                         // exactly that, against the last tracked state.
                         let (_, last_track) = run
@@ -515,11 +364,11 @@ mod tests {
                         assert!((point_m.xy() - want.xy()).norm() < 1e-9);
                         assert!((point_m.z - last_track.setpoint.pos_m.z).abs() < 1e-12);
                     }
-                    State::Done { setpoint, .. } => {
+                    Stage::Done { setpoint, .. } => {
                         let left = r.setpoint_in(old, *t);
                         assert!((setpoint.pos_m - left.pos_m).norm() < 1e-12);
                     }
-                    State::Takeoff { .. } => unreachable!("no change back to takeoff"),
+                    _ => unreachable!("no change back to takeoff: {new:?}"),
                 }
             }
         }
@@ -627,12 +476,12 @@ mod tests {
         }
         // Steps occur at multiples of the interval: just before 1 s, still z₀.
         let mut r2 = r.clone();
-        r2.state = State::Land {
+        r2.seq.stage = Stage::Land {
             since_s: 100.0,
             point_m: want,
             yaw_rad: 0.0,
         };
-        r2.last_t_s = 100.0;
+        r2.seq.last_t_s = 100.0;
         assert!((r2.update(100.999, &hovering).setpoint.pos_m.z - 0.93).abs() < 1e-12);
         assert!((r2.update(101.0, &hovering).setpoint.pos_m.z - 0.83).abs() < 1e-12);
     }
@@ -755,7 +604,9 @@ mod tests {
         assert_eq!(r.update(60.0, &ok).phase, Phase::Takeoff);
         assert_eq!(r.update(62.99, &ok).phase, Phase::Takeoff);
         assert_eq!(r.update(63.0, &ok).phase, Phase::Transfer);
-        assert!(matches!(r.state, State::Transfer { since_s } if (since_s - 63.0).abs() < 1e-12));
+        assert!(
+            matches!(r.seq.stage, Stage::Transfer { since_s } if (since_s - 63.0).abs() < 1e-12)
+        );
     }
 
     #[test]

@@ -253,7 +253,7 @@ impl Kind {
     }
 }
 
-/// Runs a [`Sequence`]; see the module docs.
+/// Runs a [`Sequence`].
 ///
 /// Per leg (each starting from the set-point the previous one ended on):
 /// - **Takeoff**: the quintic climb of peak speed `climb_rate_mps`, T =
@@ -412,6 +412,15 @@ impl SequenceRunner {
     /// The sequence being run.
     pub fn sequence(&self) -> &Sequence {
         &self.seq
+    }
+
+    /// Duration of leg `leg`'s path (climb or transfer: the quintic's, or
+    /// `settle_s` in step mode), s; `None` for a leg without one.
+    pub(crate) fn path_duration_s(&self, leg: usize) -> Option<f64> {
+        self.legs
+            .get(leg)
+            .and_then(|c| c.kind.path())
+            .map(Path::duration_s)
     }
 
     /// The stage after `self.stage` at time `t` and whether it completes the

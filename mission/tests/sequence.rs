@@ -113,8 +113,29 @@ const WAYPOINTS: [[f64; 3]; 3] = [[1.0, 0.0, 1.0], [1.0, 1.0, 1.5], [0.0, 1.0, 1
 
 #[test]
 fn goto_waypoints_visited_in_order_and_reported_once_each() {
-    for vehicle in [Vehicle::Ideal, Vehicle::Lag { tau_s: 0.3 }] {
-        let legs = WAYPOINTS.iter().map(|p| goto(*p, 1.0)).collect();
+    // Step mode with no settle time makes the lagging vehicle arrive well
+    // after the set-point: only the acceptance check holds the clock back.
+    let step = TransferSpec {
+        mode: TransferMode::Step,
+        settle_s: 0.0,
+        ..TransferSpec::default()
+    };
+    let lag = Vehicle::Lag { tau_s: 0.3 };
+    for (vehicle, transfer) in [
+        (Vehicle::Ideal, TransferSpec::default()),
+        (lag, TransferSpec::default()),
+        (lag, step),
+    ] {
+        let legs = WAYPOINTS
+            .iter()
+            .map(|p| Leg::Goto {
+                pos_m: *p,
+                yaw_rad: f64::NAN,
+                hold_s: 1.0,
+                acceptance_m: 0.05,
+                transfer,
+            })
+            .collect();
         let start = Vector3::new(0.0, 0.0, 1.0);
         let run = fly(legs, start, vehicle, 120.0, 1.0);
         let reached: Vec<(f64, usize)> = run
