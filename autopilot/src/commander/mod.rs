@@ -175,6 +175,17 @@ pub struct CommanderOutput {
     pub phase_code: f64,
 }
 
+/// MISSION_CURRENT.mission_state as the commander knows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionState {
+    NoMission,
+    NotStarted,
+    Active,
+    /// Started, then left for another mode before the end.
+    Paused,
+    Complete,
+}
+
 /// What a running sequence is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Purpose {
@@ -211,6 +222,8 @@ pub struct Commander {
     /// Legs inserted before the mission's own (an automatic take-off).
     mission_leg_offset: usize,
     mission_current_item: u16,
+    mission_started: bool,
+    mission_complete: bool,
     armed_on_ground_since_us: Option<u64>,
     events: Vec<Event>,
     t_us: u64,
@@ -245,6 +258,8 @@ impl Commander {
             mission_start_leg: 0,
             mission_leg_offset: 0,
             mission_current_item: 0,
+            mission_started: false,
+            mission_complete: false,
             armed_on_ground_since_us: None,
             events: Vec::new(),
             t_us: 0,
@@ -302,6 +317,21 @@ impl Commander {
         self.mission_current_item
     }
 
+    /// The mission's state (MISSION_CURRENT.mission_state).
+    pub fn mission_state(&self) -> MissionState {
+        if self.mission.sequence.legs.is_empty() {
+            MissionState::NoMission
+        } else if self.mission_running() {
+            MissionState::Active
+        } else if self.mission_complete {
+            MissionState::Complete
+        } else if self.mission_started {
+            MissionState::Paused
+        } else {
+            MissionState::NotStarted
+        }
+    }
+
     /// Whether a mission is being flown now.
     pub fn mission_running(&self) -> bool {
         matches!(self.runner, Some((_, Purpose::Mission)))
@@ -321,6 +351,8 @@ impl Commander {
         }
         self.mission = plan;
         self.mission_start_leg = 0;
+        self.mission_started = false;
+        self.mission_complete = false;
         self.set_current_item(self.mission.leg_items.first().copied().unwrap_or(0));
         Ok(())
     }
@@ -616,6 +648,8 @@ impl Commander {
         match self.start_sequence(legs, Purpose::Mission) {
             Ok(()) => {
                 self.mode = FlightMode::Mission;
+                self.mission_started = true;
+                self.mission_complete = false;
                 self.events.push(text(Severity::Info, "Mission started"));
             }
             Err(e) => {
@@ -803,6 +837,9 @@ impl Commander {
             if let Some(item) = item_of(c.leg) {
                 self.set_current_item(item);
             }
+        }
+        if purpose == Purpose::Mission && (c.finished || !c.motors_on) {
+            self.mission_complete = true;
         }
         if !c.motors_on {
             let what = match purpose {

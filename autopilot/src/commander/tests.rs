@@ -270,7 +270,9 @@ fn mission_flies_every_item_and_lands() {
     s.req(Request::SetMode(FlightMode::Mission)).unwrap();
     s.req(Request::Arm { force: false }).unwrap();
     assert!(s.c.mission_running());
+    assert_eq!(s.c.mission_state(), MissionState::Active);
     let o = s.run_s(60.0);
+    assert_eq!(s.c.mission_state(), MissionState::Complete);
     assert!(!o.armed, "landed and disarmed");
     let reached: Vec<u16> = s
         .events
@@ -335,4 +337,40 @@ fn reposition_is_checked_against_the_fence() {
 fn parameter_defaults_are_the_commander_defaults() {
     let x = crate::params::ExtraParams::default();
     assert_eq!(CommanderConfig::from_extra(&x), CommanderConfig::default());
+}
+
+#[test]
+fn mission_without_landing_reports_every_item_then_loiters() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    let tr = TransferSpec::default();
+    let goto = |x: f64| Leg::Goto {
+        pos_m: [x, 0.0, 1.0],
+        yaw_rad: f64::NAN,
+        hold_s: 0.5,
+        acceptance_m: 0.15,
+        transfer: tr,
+    };
+    s.c.set_mission(MissionPlan {
+        sequence: Sequence {
+            legs: vec![goto(0.5), goto(0.0)],
+        },
+        leg_items: vec![0, 1],
+        item_count: 2,
+    })
+    .unwrap();
+    s.events.clear();
+    s.req(Request::SetMode(FlightMode::Mission)).unwrap();
+    s.run_s(30.0);
+    let reached: Vec<u16> = s
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::ItemReached(i) => Some(*i),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reached, vec![0, 1]);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    assert_eq!(s.c.mission_state(), MissionState::Complete);
 }

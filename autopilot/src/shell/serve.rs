@@ -94,7 +94,7 @@ impl Driver for ServeDriver {
             origin: &self.origin,
             mission_seq: self.commander.mission_current_item(),
             mission_total: mission.item_count,
-            mission_running: self.commander.mission_running(),
+            mission_state: self.commander.mission_state(),
             mission_id: self.gcs.mission_opaque_id(),
             sim_link_ok: true,
             rx_bad: self.gcs.links().counters().rx_bad,

@@ -275,9 +275,13 @@ impl Links {
                 read += n;
                 let peer = self.udp_peer(li, from);
                 let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
+                // A datagram holds whole frames: bytes left over are junk (a bad
+                // CRC, a truncated or garbage frame), counted once per datagram.
+                let mut used = 0usize;
                 loop {
                     match reader.read_any_raw_message::<MavMessage>() {
                         Ok(raw) => {
+                            used += raw_bytes(&raw).len();
                             self.counters.rx_msgs += 1;
                             self.received.push(raw_bytes(&raw).to_vec());
                             out.push(Incoming {
@@ -289,6 +293,9 @@ impl Links {
                         Err(mavlink::error::MessageReadError::Io(_)) => break,
                         Err(_) => self.counters.rx_bad += 1,
                     }
+                }
+                if used < n {
+                    self.counters.rx_bad += 1;
                 }
             }
         }
@@ -456,6 +463,23 @@ impl Links {
         Some(b)
     }
 
+    /// A COMMAND_ACK for a command number the dialect has no MavCmd for: the
+    /// crate encodes the ACK with a placeholder command, then the first payload
+    /// field (command, u16) is replaced and the CRC recomputed, so the sender
+    /// gets an answer that names its own command. Only this one message is
+    /// ever patched; everything else is the crate's framing untouched.
+    pub fn send_ack_for_unknown(
+        &mut self,
+        peer: PeerId,
+        ack: &mavlink::dialects::common::COMMAND_ACK_DATA,
+        command: u16,
+    ) -> Option<Vec<u8>> {
+        let mut b = self.encode(&MavMessage::COMMAND_ACK(ack.clone()))?;
+        patch_command_ack(&mut b, command)?;
+        self.send_bytes(peer, &b);
+        Some(b)
+    }
+
     /// The frames received since the last call, in arrival order.
     pub fn take_received_frames(&mut self) -> Vec<Vec<u8>> {
         std::mem::take(&mut self.received)
@@ -465,6 +489,28 @@ impl Links {
     pub fn maintain(&mut self) {
         self.drop_closed_tcp();
     }
+}
+
+/// Writes `command` into a MAVLink 2 COMMAND_ACK frame and fixes its CRC
+/// (None if the frame is not an unsigned v2 COMMAND_ACK of sane length).
+fn patch_command_ack(frame: &mut [u8], command: u16) -> Option<()> {
+    use mavlink::dialects::common::COMMAND_ACK_DATA;
+    use mavlink::MessageData;
+    const HEADER: usize = 10;
+    let len = usize::from(*frame.get(1)?);
+    let msg_id = u32::from_le_bytes([*frame.get(7)?, *frame.get(8)?, *frame.get(9)?, 0]);
+    if frame.first() != Some(&mavlink::MAV_STX_V2)
+        || frame.get(2) != Some(&0)
+        || msg_id != COMMAND_ACK_DATA::ID
+        || len < 2
+        || frame.len() != HEADER + len + 2
+    {
+        return None;
+    }
+    frame[HEADER..HEADER + 2].copy_from_slice(&command.to_le_bytes());
+    let crc = mavlink::calculate_crc(&frame[1..HEADER + len], COMMAND_ACK_DATA::EXTRA_CRC);
+    frame[HEADER + len..].copy_from_slice(&crc.to_le_bytes());
+    Some(())
 }
 
 /// Message id of a decoded message or a raw one.
@@ -479,6 +525,7 @@ pub fn msg_id(d: &Decoded) -> u32 {
 mod tests {
     use super::*;
     use mavlink::dialects::common::*;
+    use mavlink::MessageData;
     use std::time::{Duration, Instant};
 
     fn hb() -> MavMessage {
@@ -587,8 +634,6 @@ mod tests {
         let mut payload = vec![0u8; 33];
         payload[..payload_len].copy_from_slice(&b[10..10 + payload_len]);
         payload[28..30].copy_from_slice(&50000u16.to_le_bytes());
-        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
-        let _ = &mut raw;
         b.clear();
         // Build by hand only in this test: a frame our dialect cannot decode.
         let len = payload.iter().rposition(|&x| x != 0).map_or(1, |p| p + 1);
@@ -610,6 +655,31 @@ mod tests {
             }
             other => panic!("decoded as {other:?}"),
         }
+    }
+
+    #[test]
+    fn unknown_command_ack_names_the_command() {
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut links =
+            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let ack = COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            result: MavResult::MAV_RESULT_UNSUPPORTED,
+            target_system: 255,
+            target_component: 190,
+            ..Default::default()
+        };
+        let f = links.send_ack_for_unknown(0, &ack, 50000).unwrap();
+        // The crate's own reader accepts the patched frame (CRC right) and the
+        // command field carries 50000, which the dialect cannot name.
+        let mut r = mavlink::MavlinkReader::new(&f[..]);
+        let raw = r.read_any_raw_message::<MavMessage>().unwrap();
+        assert_eq!(raw.message_id(), COMMAND_ACK_DATA::ID);
+        assert_eq!(
+            u16::from_le_bytes([raw.payload()[0], raw.payload()[1]]),
+            50000
+        );
+        assert_eq!(raw.payload()[2], MavResult::MAV_RESULT_UNSUPPORTED as u8);
     }
 
     #[test]

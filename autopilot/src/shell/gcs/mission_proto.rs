@@ -701,6 +701,29 @@ impl MissionProtocol {
         }
     }
 
+    /// A MISSION_ITEM_INT (or MISSION_ITEM) from `peer` whose command or frame
+    /// the dialect cannot decode (the router saw its CRC pass but the parse
+    /// fail): the upload in progress from that peer ends with
+    /// MAV_MISSION_UNSUPPORTED and the stored mission stays as it was.
+    pub fn undecodable_item(&mut self, peer: usize, header: &MavHeader, out: &mut Vec<Reply>) {
+        if self.upload.as_ref().is_some_and(|u| u.partner.peer == peer) {
+            self.upload = None;
+            let p = Partner::new(peer, header);
+            self.ack(
+                out,
+                p,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                MISSION,
+                0,
+            );
+            self.text(
+                out,
+                peer,
+                "Mission upload refused: an item's command or frame is unknown to MAVLink common",
+            );
+        }
+    }
+
     // --------------------------------------------------------------- helpers
 
     fn ack(

@@ -171,11 +171,15 @@ impl Gcs {
         let msg = match &m.msg {
             Decoded::Msg(msg) => msg,
             Decoded::Raw { msg_id, payload } => {
-                // A command the dialect cannot decode is still answered.
+                // A command or mission item the dialect cannot decode is still
+                // answered (UNSUPPORTED), so the sender does not wait in vain.
                 if let Some(cmd) = commands::CommandIn::from_raw(*msg_id, payload) {
                     if self.for_us(cmd.target_system, cmd.target_component) {
                         self.command(m, &cmd, v);
                     }
+                } else if matches!(*msg_id, 39 | 73) {
+                    self.missions
+                        .undecodable_item(m.peer, &m.header, &mut self.replies);
                 }
                 return;
             }
@@ -379,6 +383,19 @@ impl Gcs {
 
     fn ack(&mut self, m: &Incoming, cmd: &commands::CommandIn, result: MavResult) {
         let msg = commands::ack_message(cmd, result, &m.header);
+        if cmd.cmd.is_none() {
+            // Replies go out in order: flush what is queued, then this one.
+            self.flush_replies();
+            if let MavMessage::COMMAND_ACK(a) = &msg {
+                if let (Some(f), Some(t)) = (
+                    self.links.send_ack_for_unknown(m.peer, a, cmd.command),
+                    self.tlog.as_mut(),
+                ) {
+                    t.record(tlog::unix_us_now(), &f);
+                }
+            }
+            return;
+        }
         self.replies.push(Reply { peer: m.peer, msg });
     }
 
@@ -441,7 +458,7 @@ impl Gcs {
             origin: &self.origin,
             mission_seq: v.commander.mission_current_item(),
             mission_total: v.commander.mission().item_count,
-            mission_running: v.commander.mission_running(),
+            mission_state: v.commander.mission_state(),
             mission_id: self.missions.opaque_id(),
             sim_link_ok: true,
             rx_bad: self.links.counters().rx_bad,
@@ -487,7 +504,8 @@ impl Gcs {
                         msg: MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq }),
                     });
                 }
-                Event::MissionCurrent(_) => {
+                Event::MissionCurrent(seq) => {
+                    self.missions.set_current(seq);
                     if let Some(msg) =
                         telemetry::build(MISSION_CURRENT_DATA::ID, snap, self.ids.system)
                     {

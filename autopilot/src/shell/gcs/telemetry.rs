@@ -30,7 +30,7 @@ pub struct Snapshot<'a> {
     pub origin: &'a GeoOrigin,
     pub mission_seq: u16,
     pub mission_total: u16,
-    pub mission_running: bool,
+    pub mission_state: autopilot::commander::MissionState,
     pub mission_id: u32,
     /// The simulator link is up (sensors arriving).
     pub sim_link_ok: bool,
@@ -476,12 +476,15 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
             } else {
                 s.mission_total
             },
-            mission_state: if s.mission_total == 0 {
-                MissionState::MISSION_STATE_NO_MISSION
-            } else if s.mission_running {
-                MissionState::MISSION_STATE_ACTIVE
-            } else {
-                MissionState::MISSION_STATE_NOT_STARTED
+            mission_state: {
+                use autopilot::commander::MissionState as M;
+                match s.mission_state {
+                    M::NoMission => MissionState::MISSION_STATE_NO_MISSION,
+                    M::NotStarted => MissionState::MISSION_STATE_NOT_STARTED,
+                    M::Active => MissionState::MISSION_STATE_ACTIVE,
+                    M::Paused => MissionState::MISSION_STATE_PAUSED,
+                    M::Complete => MissionState::MISSION_STATE_COMPLETE,
+                }
             },
             mission_mode: u8::from(s.out.mode == FlightMode::Mission),
             mission_id: s.mission_id,
