@@ -178,6 +178,12 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// A mission file as the MISSION_ITEM_INT list a ground station uploads
+    /// (JSON: one object per item, pymavlink's `mission_item_int_send` fields).
+    MissionItems {
+        /// Mission file (TOML).
+        mission: PathBuf,
+    },
     /// Show the effective configuration.
     Config {
         /// Print it as TOML (with every default filled in).
@@ -529,6 +535,32 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::MissionItems { mission } => {
+            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let items = mission::items::from_plan(&file);
+            let frames = shell::gcs::mission_frames::FrameRef {
+                origin: cfg.gcs.origin,
+                home_z_m: file.start_m[2],
+            };
+            let wire = shell::gcs::mission_frames::upload_items(&items, &frames)
+                .map_err(|(_, why)| why)?;
+            let rows: Vec<serde_json::Value> = wire
+                .iter()
+                .map(|w| {
+                    serde_json::json!({
+                        "seq": w.seq, "frame": w.frame as u8, "command": w.command as u16,
+                        "current": w.current, "autocontinue": w.autocontinue,
+                        "param1": w.param1, "param2": w.param2, "param3": w.param3,
+                        "param4": w.param4, "x": w.x, "y": w.y, "z": w.z,
+                    })
+                })
+                .collect();
+            out!(
+                "{}",
+                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+            );
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Config { print } => {

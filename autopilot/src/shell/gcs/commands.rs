@@ -327,8 +327,8 @@ pub fn execute(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
             let force = p[1] == FORCE_MAGIC;
             match p[0] {
-                x if x == 1.0 => request(v, Request::Arm { force }),
-                x if x == 0.0 => request(v, Request::Disarm { force }),
+                1.0 => request(v, Request::Arm { force }),
+                0.0 => request(v, Request::Disarm { force }),
                 x => denied(format!("ARM_DISARM param1 must be 0 or 1 (got {x})")),
             }
         }
@@ -452,7 +452,7 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
             ));
     };
     match action {
-        a if a == 1.0 => match v.params.save(&path) {
+        1.0 => match v.params.save(&path) {
             Ok(()) => {
                 gcs.log_event(v.t_us, &format!("PARAMS saved to {}", path.display()));
                 (MavResult::MAV_RESULT_ACCEPTED, None)
@@ -466,7 +466,7 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
             Some("Parameter load/reset denied: disarm first".into()),
         ),
-        a if a == 0.0 => match v.params.load(&path) {
+        0.0 => match v.params.load(&path) {
             Ok(n) => {
                 reload(v);
                 gcs.log_event(
@@ -480,7 +480,7 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
                 Some(format!("Parameter load failed: {e}")),
             ),
         },
-        a if a == 2.0 => {
+        2.0 => {
             *v.params = autopilot::params::ParamTable::new(
                 autopilot::config::Config {
                     gcs: v.params.config().gcs.clone(),

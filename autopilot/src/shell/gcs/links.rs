@@ -38,8 +38,12 @@ pub struct Incoming {
 /// A decoded message, or the raw payload of one the dialect could not decode.
 #[derive(Debug, Clone)]
 pub enum Decoded {
-    Msg(MavMessage),
-    Raw { msg_id: u32, payload: Vec<u8> },
+    /// Boxed: a MavMessage is a few hundred bytes, the raw case a pointer.
+    Msg(Box<MavMessage>),
+    Raw {
+        msg_id: u32,
+        payload: Vec<u8>,
+    },
 }
 
 /// Link counters.
@@ -82,8 +86,6 @@ impl std::str::FromStr for LinkSpec {
 
 struct UdpLink {
     socket: UdpSocket,
-    /// The configured destination (udpout), always a peer.
-    fixed: Option<SocketAddr>,
     /// Peers of this link: (address, id, last heard: poll counter).
     peers: Vec<(SocketAddr, PeerId, u64)>,
 }
@@ -140,7 +142,7 @@ fn decode(raw: &mavlink::MAVLinkMessageRaw) -> Decoded {
         mavlink::MAVLinkMessageRaw::V2(_) => MavlinkVersion::V2,
     };
     match MavMessage::parse(version, raw.message_id(), raw.payload()) {
-        Ok(m) => Decoded::Msg(m),
+        Ok(m) => Decoded::Msg(Box::new(m)),
         Err(_) => Decoded::Raw {
             msg_id: raw.message_id(),
             payload: raw.payload().to_vec(),
@@ -187,7 +189,6 @@ impl Links {
             socket.set_nonblocking(true)?;
             let mut link = UdpLink {
                 socket,
-                fixed,
                 peers: Vec::new(),
             };
             if let Some(a) = fixed {
@@ -227,10 +228,12 @@ impl Links {
     }
 
     /// The local address of UDP link `i` (tests bind ephemeral ports).
+    #[cfg(test)]
     pub fn udp_local_addr(&self, i: usize) -> Option<SocketAddr> {
         self.udp.get(i).and_then(|l| l.socket.local_addr().ok())
     }
 
+    #[cfg(test)]
     pub fn tcp_local_addr(&self) -> Option<SocketAddr> {
         self.listener.as_ref().and_then(|l| l.local_addr().ok())
     }
@@ -484,11 +487,6 @@ impl Links {
     pub fn take_received_frames(&mut self) -> Vec<Vec<u8>> {
         std::mem::take(&mut self.received)
     }
-
-    /// Flushes nothing (datagrams and unbuffered TCP) but drops closed peers.
-    pub fn maintain(&mut self) {
-        self.drop_closed_tcp();
-    }
 }
 
 /// Writes `command` into a MAVLink 2 COMMAND_ACK frame and fixes its CRC
@@ -511,14 +509,6 @@ fn patch_command_ack(frame: &mut [u8], command: u16) -> Option<()> {
     let crc = mavlink::calculate_crc(&frame[1..HEADER + len], COMMAND_ACK_DATA::EXTRA_CRC);
     frame[HEADER + len..].copy_from_slice(&crc.to_le_bytes());
     Some(())
-}
-
-/// Message id of a decoded message or a raw one.
-pub fn msg_id(d: &Decoded) -> u32 {
-    match d {
-        Decoded::Msg(m) => m.message_id(),
-        Decoded::Raw { msg_id, .. } => *msg_id,
-    }
 }
 
 #[cfg(test)]
@@ -626,12 +616,14 @@ mod tests {
     #[test]
     fn undecodable_enum_is_passed_raw() {
         // COMMAND_LONG with command 50000 (no such MAV_CMD in common).
-        let mut msg = COMMAND_LONG_DATA::default();
-        msg.target_system = 1;
+        let msg = COMMAND_LONG_DATA {
+            target_system: 1,
+            ..Default::default()
+        };
         let mut b = frame(&MavMessage::COMMAND_LONG(msg), false);
         // Patch the command field (payload offset 28) and recompute the CRC.
         let payload_len = b[1] as usize;
-        let mut payload = vec![0u8; 33];
+        let mut payload = [0u8; 33];
         payload[..payload_len].copy_from_slice(&b[10..10 + payload_len]);
         payload[28..30].copy_from_slice(&50000u16.to_le_bytes());
         b.clear();

@@ -79,6 +79,29 @@ fn kind(frame: MavFrame) -> Option<Kind> {
     }
 }
 
+/// Items (world frame) → wire items a ground station can upload as they are:
+/// a full position in MAV_FRAME_LOCAL_NED (0.1 mm resolution, no geodesy), a
+/// position whose x, y are "here" (NaN) in GLOBAL_RELATIVE_ALT_INT with
+/// latitude = longitude = 0, no position in MAV_FRAME_MISSION.
+pub fn upload_items(
+    items: &[Item],
+    r: &FrameRef,
+) -> Result<Vec<MISSION_ITEM_INT_DATA>, FrameError> {
+    items
+        .iter()
+        .map(|it| {
+            let frame = match it.pos_m {
+                None => MavFrame::MAV_FRAME_MISSION,
+                Some([x, y, _]) if x.is_nan() && y.is_nan() => {
+                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                }
+                Some(_) => MavFrame::MAV_FRAME_LOCAL_NED,
+            };
+            wire_from_item(it, frame, r)
+        })
+        .collect()
+}
+
 /// One wire item → [`Item`] in the world frame. Refused: an unsupported frame
 /// (UNSUPPORTED_FRAME), latitude beyond ±90° (INVALID_PARAM5_X), longitude
 /// beyond ±180° (INVALID_PARAM6_Y), an infinite z (INVALID_PARAM7).
@@ -177,11 +200,6 @@ pub fn items_from_wire(
 /// (UNSUPPORTED); a position in a frame with none or none in a frame with one,
 /// NaN local x/y, or just one of x, y NaN in a global frame (INVALID_PARAM5_X);
 /// a local coordinate beyond ±214 km (the i32 range).
-///
-/// Only the round-trip tests use it so far (the protocol stores and returns
-/// the wire items as uploaded); drop the `cfg` when a caller needs to send
-/// items it made itself.
-#[cfg(test)]
 pub fn wire_from_item(
     item: &Item,
     frame: MavFrame,
@@ -269,7 +287,6 @@ pub fn wire_from_item(
 }
 
 /// Rounds to i32; None if not finite or out of range.
-#[cfg(test)]
 fn to_i32(v: f64) -> Option<i32> {
     let r = v.round();
     (r.is_finite() && r >= f64::from(i32::MIN) && r <= f64::from(i32::MAX)).then_some(r as i32)
@@ -632,5 +649,53 @@ mod tests {
             mission_result(&ItemError::Unsupported { seq: 1, command: 5 }),
             MavMissionResult::MAV_MISSION_UNSUPPORTED
         );
+    }
+
+    #[test]
+    fn shipped_missions_survive_the_upload_encoding() {
+        // TOML → items → wire (as `autopilot mission-items` prints them) →
+        // items → TOML: the same plan, up to the wire's f32 / 0.1 mm resolution.
+        let r = FrameRef {
+            origin: GeoOrigin::default(),
+            home_z_m: 0.0,
+        };
+        for (name, text) in mission::shipped_missions() {
+            let file = mission::MissionFile::from_toml_str(text).unwrap();
+            let items = mission::items::from_plan(&file);
+            let wire = upload_items(&items, &r).unwrap();
+            assert_eq!(wire.len(), items.len(), "{name}");
+            let back = items_from_wire(&wire, &r).unwrap();
+            let ctx = mission::items::ItemContext {
+                home_m: file.start_m,
+                ..Default::default()
+            };
+            let got = mission::items::to_mission_file(&back, &ctx, &file.name).unwrap();
+            let a = mission::Sequence::from_plan(&file.plan);
+            let b = mission::Sequence::from_plan(&got.plan);
+            // Compare through JSON numbers with a relative tolerance.
+            let (ja, jb) = (
+                serde_json::to_value(&a).unwrap(),
+                serde_json::to_value(&b).unwrap(),
+            );
+            assert!(close(&ja, &jb), "{name}: {ja}\n{jb}");
+        }
+    }
+
+    fn close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+        use serde_json::Value::*;
+        match (a, b) {
+            (Number(x), Number(y)) => {
+                let (x, y) = (
+                    x.as_f64().unwrap_or(f64::NAN),
+                    y.as_f64().unwrap_or(f64::NAN),
+                );
+                (x - y).abs() <= 1e-6 * x.abs().max(1.0) + 1e-4
+            }
+            (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| close(p, q)),
+            (Object(x), Object(y)) => {
+                x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| close(v, w)))
+            }
+            _ => a == b,
+        }
     }
 }

@@ -169,7 +169,7 @@ impl Gcs {
 
     fn dispatch(&mut self, m: &Incoming, v: &mut Vehicle) {
         let msg = match &m.msg {
-            Decoded::Msg(msg) => msg,
+            Decoded::Msg(msg) => &**msg,
             Decoded::Raw { msg_id, payload } => {
                 // A command or mission item the dialect cannot decode is still
                 // answered (UNSUPPORTED), so the sender does not wait in vain.
@@ -239,19 +239,17 @@ impl Gcs {
             | MavMessage::MISSION_ACK(_)
             | MavMessage::MISSION_CLEAR_ALL(_)
             | MavMessage::MISSION_SET_CURRENT(_) => self.mission_message(m, msg, v),
-            MavMessage::PING(p) => {
-                // A request has target 0/0; an answer to one of ours is ignored.
-                if p.target_system == 0 && p.target_component == 0 {
-                    self.replies.push(Reply {
-                        peer: m.peer,
-                        msg: MavMessage::PING(PING_DATA {
-                            time_usec: p.time_usec,
-                            seq: p.seq,
-                            target_system: m.header.system_id as u8,
-                            target_component: m.header.component_id,
-                        }),
-                    });
-                }
+            // A request has target 0/0; an answer to one of ours is ignored.
+            MavMessage::PING(p) if p.target_system == 0 && p.target_component == 0 => {
+                self.replies.push(Reply {
+                    peer: m.peer,
+                    msg: MavMessage::PING(PING_DATA {
+                        time_usec: p.time_usec,
+                        seq: p.seq,
+                        target_system: m.header.system_id as u8,
+                        target_component: m.header.component_id,
+                    }),
+                });
             }
             MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                 self.replies.push(Reply {
@@ -578,7 +576,7 @@ impl Gcs {
             let _ = f.flush();
         }
         if let Some(t) = self.tlog.as_mut() {
-            let _ = t.flush();
+            t.flush();
         }
     }
 }
