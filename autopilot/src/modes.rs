@@ -75,7 +75,8 @@ impl FlightMode {
         ALL_MODES.into_iter().find(|m| m.px4() == (main, sub))
     }
 
-    /// The name pymavlink and QGroundControl show ("AUTO.MISSION", …).
+    /// PX4's name ("AUTO.MISSION", …), as QGroundControl shows it (pymavlink and
+    /// MAVProxy show the part after "AUTO.").
     pub fn px4_name(self) -> &'static str {
         match self {
             FlightMode::Posctl => "POSCTL",
