@@ -87,6 +87,15 @@ pub struct ExtraParams {
     /// Geofence: largest horizontal distance from home of a commanded point, m
     /// (GF_MAX_HOR_DIST). Choice: 5 m, a lab's half-width.
     pub fence_distance_m: f64,
+    /// What follows the off-board loss hold (COM_OBL_ACT): 0 land, 1 keep
+    /// holding, 2 return to launch. Choice: 0 (land), the safe end indoors.
+    pub offboard_loss_action: u8,
+    /// What a vehicle outside the geofence does (GF_ACTION): 0 warn only,
+    /// 1 hold, 2 return to launch, 3 land. Choice: 1 (hold), PX4's default.
+    pub fence_action: u8,
+    /// Multiplier of every default telemetry rate (MAV_RATE_MULT); 0 streams
+    /// nothing but the heartbeat. Choice: 1 (docs/mavlink.md's rates).
+    pub telemetry_rate_mult: f64,
 }
 
 impl Default for ExtraParams {
@@ -100,6 +109,9 @@ impl Default for ExtraParams {
             cruise_speed_mps: 0.5,
             fence_height_m: 3.0,
             fence_distance_m: 5.0,
+            offboard_loss_action: 0,
+            fence_action: 1,
+            telemetry_rate_mult: 1.0,
         }
     }
 }
@@ -125,6 +137,17 @@ impl ExtraParams {
             ("cruise_speed_mps", self.cruise_speed_mps, "MPC_XY_CRUISE"),
             ("fence_height_m", self.fence_height_m, "GF_MAX_VER_DIST"),
             ("fence_distance_m", self.fence_distance_m, "GF_MAX_HOR_DIST"),
+            (
+                "offboard_loss_action",
+                f64::from(self.offboard_loss_action),
+                "COM_OBL_ACT",
+            ),
+            ("fence_action", f64::from(self.fence_action), "GF_ACTION"),
+            (
+                "telemetry_rate_mult",
+                self.telemetry_rate_mult,
+                "MAV_RATE_MULT",
+            ),
         ] {
             let (min, max) = index_of(def)
                 .and_then(|i| DEFS.get(i))
@@ -413,6 +436,17 @@ macro_rules! extra_real {
     };
 }
 
+/// An INT32 parameter onto a u8 field of [`ExtraParams`] (the table's range
+/// keeps it within 0..=255 and integral).
+macro_rules! extra_int {
+    ($f:ident) => {
+        Access {
+            get: |_, e| f64::from(e.$f),
+            set: |_, e, v| e.$f = v as u8,
+        }
+    };
+}
+
 /// An INT32 parameter onto a [`ReferenceMode`] field: 0 position, 1 full.
 macro_rules! cfg_reference {
     ($($f:ident).+) => {
@@ -561,6 +595,15 @@ table! {
     { name: "GF_MAX_HOR_DIST", ty: Real32, unit: "m", min: 0.5, max: 1000.0,
       description: "Geofence: farthest commanded point from home (choice: 5, lab half-width)" }
       => extra_real!(fence_distance_m);
+    { name: "COM_OBL_ACT", ty: Int32, unit: "", min: 0.0, max: 2.0,
+      description: "After the off-board loss hold: 0 land, 1 keep holding, 2 return (choice: 0)" }
+      => extra_int!(offboard_loss_action);
+    { name: "GF_ACTION", ty: Int32, unit: "", min: 0.0, max: 3.0,
+      description: "Outside the geofence: 0 warn, 1 hold, 2 return, 3 land (choice: 1, PX4)" }
+      => extra_int!(fence_action);
+    { name: "MAV_RATE_MULT", ty: Real32, unit: "1", min: 0.0, max: 10.0,
+      description: "Multiplier of the default telemetry rates; 0: heartbeat only (choice: 1)" }
+      => extra_real!(telemetry_rate_mult);
 }
 
 #[cfg(test)]

@@ -50,7 +50,56 @@ pub struct CommanderConfig {
     /// Largest horizontal distance from home of a commanded point, m
     /// (GF_MAX_HOR_DIST).
     pub max_distance_m: f64,
+    /// After the off-board loss hold (COM_OBL_ACT).
+    pub offboard_loss_action: LossAction,
+    /// A vehicle outside the geofence (GF_ACTION).
+    pub fence_action: FenceAction,
 }
+
+/// What follows the off-board loss hold (COM_OBL_ACT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LossAction {
+    Land,
+    Hold,
+    Return,
+}
+
+/// What a vehicle outside the geofence does (GF_ACTION).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FenceAction {
+    Warn,
+    Hold,
+    Return,
+    Land,
+}
+
+impl LossAction {
+    /// COM_OBL_ACT's value (out-of-range codes land: the safe end).
+    pub fn from_code(c: u8) -> Self {
+        match c {
+            1 => LossAction::Hold,
+            2 => LossAction::Return,
+            _ => LossAction::Land,
+        }
+    }
+}
+
+impl FenceAction {
+    /// GF_ACTION's value (out-of-range codes land).
+    pub fn from_code(c: u8) -> Self {
+        match c {
+            0 => FenceAction::Warn,
+            1 => FenceAction::Hold,
+            2 => FenceAction::Return,
+            _ => FenceAction::Land,
+        }
+    }
+}
+
+/// How far beyond a geofence limit the estimate must be to count as a breach, m:
+/// well above the motion capture's noise and a hover's tracking error, so a
+/// vehicle sent to the limit itself does not trip it.
+pub const FENCE_MARGIN_M: f64 = 0.2;
 
 impl CommanderConfig {
     /// The settings held in the parameter table's extra block.
@@ -63,6 +112,8 @@ impl CommanderConfig {
             cruise_speed_mps: x.cruise_speed_mps,
             max_height_m: x.fence_height_m,
             max_distance_m: x.fence_distance_m,
+            offboard_loss_action: LossAction::from_code(x.offboard_loss_action),
+            fence_action: FenceAction::from_code(x.fence_action),
         }
     }
 }
@@ -77,6 +128,8 @@ impl Default for CommanderConfig {
             cruise_speed_mps: 0.5,
             max_height_m: 3.0,
             max_distance_m: 5.0,
+            offboard_loss_action: LossAction::Land,
+            fence_action: FenceAction::Hold,
         }
     }
 }
@@ -225,6 +278,8 @@ pub struct Commander {
     mission_started: bool,
     mission_complete: bool,
     armed_on_ground_since_us: Option<u64>,
+    /// Outside the geofence now (the action fires once per breach).
+    fence_breached: bool,
     events: Vec<Event>,
     t_us: u64,
     last_output: CommanderOutput,
@@ -261,6 +316,7 @@ impl Commander {
             mission_started: false,
             mission_complete: false,
             armed_on_ground_since_us: None,
+            fence_breached: false,
             events: Vec::new(),
             t_us: 0,
             last_output: CommanderOutput {
@@ -766,6 +822,7 @@ impl Commander {
         if self.mode == FlightMode::Offboard {
             self.offboard_tick(t_us);
         }
+        self.fence_check(t_us);
         let mut phase_code = 5.0;
         if let Some((runner, purpose)) = self.runner.as_mut() {
             let purpose = *purpose;
@@ -807,6 +864,51 @@ impl Commander {
         let since = *self.armed_on_ground_since_us.get_or_insert(t_us);
         if (t_us.saturating_sub(since) as f64) * 1e-6 > self.cfg.disarm_preflight_s {
             self.disarm("Disarmed: no take-off (COM_DISARM_PRFLT)");
+        }
+    }
+
+    fn fence_check(&mut self, t_us: u64) {
+        let Some(obs) = self.last_obs else { return };
+        if !self.airborne {
+            return;
+        }
+        let h = obs.pos_m.z - self.home_m.z;
+        let d = (obs.pos_m.xy() - self.home_m.xy()).norm();
+        let out = h > self.cfg.max_height_m + FENCE_MARGIN_M
+            || d > self.cfg.max_distance_m + FENCE_MARGIN_M;
+        if !out {
+            self.fence_breached = false;
+            return;
+        }
+        if self.fence_breached {
+            return;
+        }
+        self.fence_breached = true;
+        let what = match self.cfg.fence_action {
+            FenceAction::Warn => "warning only",
+            FenceAction::Hold => "holding",
+            FenceAction::Return => "returning",
+            FenceAction::Land => "landing",
+        };
+        self.events.push(text(
+            Severity::Critical,
+            format!("Geofence breached ({h:.2} m up, {d:.2} m out): {what}"),
+        ));
+        match self.cfg.fence_action {
+            FenceAction::Warn => {}
+            FenceAction::Hold => {
+                self.last_sp = FlatOutput::hold(obs.pos_m, self.last_yaw_rad);
+                self.enter(FlightMode::Loiter);
+            }
+            FenceAction::Return
+                if self.mode != FlightMode::Rtl && self.mode != FlightMode::Land =>
+            {
+                let _ = self.set_mode(t_us, FlightMode::Rtl);
+            }
+            FenceAction::Land if self.mode != FlightMode::Land => {
+                let _ = self.set_mode(t_us, FlightMode::Land);
+            }
+            _ => {}
         }
     }
 
@@ -874,11 +976,18 @@ impl Commander {
                 self.offboard_lost_us = None;
             } else if (self.t_us.saturating_sub(lost) as f64) * 1e-6 > self.cfg.offboard_land_s {
                 self.offboard_lost_us = None;
+                let (mode, what) = match self.cfg.offboard_loss_action {
+                    LossAction::Land => (Some(FlightMode::Land), "landing"),
+                    LossAction::Hold => (None, "holding on (COM_OBL_ACT)"),
+                    LossAction::Return => (Some(FlightMode::Rtl), "returning"),
+                };
                 self.events.push(text(
                     Severity::Critical,
-                    "Offboard set-points still lost: landing",
+                    format!("Offboard set-points still lost: {what}"),
                 ));
-                let _ = self.set_mode(self.t_us, FlightMode::Land);
+                if let Some(m) = mode {
+                    let _ = self.set_mode(self.t_us, m);
+                }
             }
         }
         let landed_state = if !armed || self.landed() && self.runner.is_none() {

@@ -374,3 +374,55 @@ fn mission_without_landing_reports_every_item_then_loiters() {
     assert_eq!(s.c.mode(), FlightMode::Loiter);
     assert_eq!(s.c.mission_state(), MissionState::Complete);
 }
+
+#[test]
+fn offboard_loss_action_return() {
+    let mut s = Sim::new();
+    s.c.set_config(CommanderConfig {
+        offboard_loss_action: LossAction::Return,
+        ..CommanderConfig::default()
+    });
+    fly_to_hover(&mut s);
+    for _ in 0..10 {
+        s.c.offboard_setpoint(s.t_us, offboard_target(0.5));
+        s.run_s(0.1);
+    }
+    s.req(Request::SetMode(FlightMode::Offboard)).unwrap();
+    s.run_s(0.5);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    s.run_s(5.2);
+    assert_eq!(s.c.mode(), FlightMode::Rtl);
+    let o = s.run_s(30.0);
+    assert!(!o.armed);
+    assert!(s.est.pos_m.xy().norm() < 1e-6, "landed at home");
+}
+
+#[test]
+fn geofence_breach_by_an_offboard_stream_holds_once() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    // Stream a velocity that carries the vehicle past GF_MAX_HOR_DIST (5 m).
+    let v = OffboardTarget {
+        vel_mps: [1.0, 0.0, 0.0],
+        pos_m: [f64::NAN, f64::NAN, 1.0],
+        ..OffboardTarget::EMPTY
+    };
+    for _ in 0..10 {
+        s.c.offboard_setpoint(s.t_us, v);
+        s.run_s(0.1);
+    }
+    s.req(Request::SetMode(FlightMode::Offboard)).unwrap();
+    for _ in 0..80 {
+        s.c.offboard_setpoint(s.t_us, v);
+        s.run_s(0.1);
+    }
+    assert_eq!(s.c.mode(), FlightMode::Loiter, "GF_ACTION hold");
+    let x = s.est.pos_m.x;
+    assert!((5.2..5.4).contains(&x), "held just past the fence: {x}");
+    let breaches = s
+        .texts()
+        .iter()
+        .filter(|t| t.contains("Geofence breached"))
+        .count();
+    assert_eq!(breaches, 1);
+}

@@ -292,6 +292,7 @@ impl Session<'_> {
             log_dir: &r.log_dir,
             param_file,
             origin,
+            rate_mult: params.extra().telemetry_rate_mult,
         })
         .map_err(|e| ShellError::Setup(format!("ground-station link: {e}")))?;
         eprintln!(

@@ -46,6 +46,8 @@ pub struct GcsSetup<'a> {
     /// PREFLIGHT_STORAGE reads and writes this file.
     pub param_file: PathBuf,
     pub origin: simlink::frames::GeoOrigin,
+    /// MAV_RATE_MULT at start.
+    pub rate_mult: f64,
 }
 
 /// What the vehicle is, for one tick of message handling.
@@ -75,6 +77,8 @@ pub struct Gcs {
     params: ParamProtocol,
     missions: mission_proto::MissionProtocol,
     schedules: HashMap<PeerId, Schedule>,
+    /// MAV_RATE_MULT: new peers' schedules start from the defaults times this.
+    rate_mult: f64,
     text_ids: TextIds,
     replies: Vec<Reply>,
     incoming: Vec<Incoming>,
@@ -114,6 +118,7 @@ impl Gcs {
             params: ParamProtocol::new(ids),
             missions: mission_proto::MissionProtocol::new(ids, MISSION_CAPACITY),
             schedules: HashMap::new(),
+            rate_mult: setup.rate_mult,
             text_ids: TextIds::new(0xc000, 0xffff),
             replies: Vec::new(),
             incoming: Vec::new(),
@@ -152,7 +157,7 @@ impl Gcs {
         incoming.clear();
         self.links.poll(&mut incoming);
         for m in &incoming {
-            self.schedules.entry(m.peer).or_default();
+            self.schedule(m.peer);
             self.dispatch(m, v);
         }
         self.incoming = incoming;
@@ -464,12 +469,17 @@ impl Gcs {
         telemetry::build(id, &snap, self.ids.system)
     }
 
-    /// Set the message interval of `id` for `peer`.
-    pub fn set_interval(&mut self, peer: PeerId, id: u32, interval_us: f64) -> bool {
+    /// `peer`'s stream schedule (new peers start from MAV_RATE_MULT × defaults).
+    fn schedule(&mut self, peer: PeerId) -> &mut Schedule {
+        let mult = self.rate_mult;
         self.schedules
             .entry(peer)
-            .or_default()
-            .set_interval(id, interval_us)
+            .or_insert_with(|| Schedule::with_rate_mult(mult))
+    }
+
+    /// Set the message interval of `id` for `peer`.
+    pub fn set_interval(&mut self, peer: PeerId, id: u32, interval_us: f64) -> bool {
+        self.schedule(peer).set_interval(id, interval_us)
     }
 
     /// MISSION_CURRENT.mission_id: the stored plan's id.
@@ -527,10 +537,7 @@ impl Gcs {
         let mut ids = Vec::new();
         for p in self.links.peer_ids() {
             ids.clear();
-            self.schedules
-                .entry(p)
-                .or_default()
-                .due(snap.t_us, &mut ids);
+            self.schedule(p).due(snap.t_us, &mut ids);
             due.extend(ids.iter().map(|&id| (p, id)));
         }
         due.sort_by_key(|&(p, id)| (id, p));

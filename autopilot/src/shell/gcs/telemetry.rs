@@ -78,16 +78,29 @@ pub struct Schedule {
 
 impl Default for Schedule {
     fn default() -> Self {
-        Self {
-            streams: DEFAULT_STREAMS
-                .iter()
-                .map(|(id, hz)| (*id, (1e6 / hz) as u64, 0))
-                .collect(),
-        }
+        Self::with_rate_mult(1.0)
     }
 }
 
 impl Schedule {
+    /// The default rates times `mult` (MAV_RATE_MULT; 0 or less: all off).
+    pub fn with_rate_mult(mult: f64) -> Self {
+        let on = mult.is_finite() && mult > 0.0;
+        Self {
+            streams: DEFAULT_STREAMS
+                .iter()
+                .map(|(id, hz)| {
+                    let us = if on {
+                        ((1e6 / (hz * mult)) as u64).max(2000)
+                    } else {
+                        0
+                    };
+                    (*id, us, 0)
+                })
+                .collect(),
+        }
+    }
+
     /// MAV_CMD_SET_MESSAGE_INTERVAL: interval µs; −1 off, 0 default rate.
     /// Returns false for a message this vehicle cannot stream.
     pub fn set_interval(&mut self, id: u32, interval_us: f64) -> bool {
@@ -567,6 +580,23 @@ mod tests {
         assert_eq!(count(SYS_STATUS_DATA::ID), 0);
         assert!(s.set_interval(ATTITUDE_DATA::ID, 0.0));
         assert_eq!(s.interval_us(ATTITUDE_DATA::ID), Some(50_000));
+    }
+
+    #[test]
+    fn rate_multiplier_scales_every_stream() {
+        let mut due = Vec::new();
+        let mut s = Schedule::with_rate_mult(0.5);
+        for k in 0..5000u64 {
+            s.due(k * 2000, &mut due);
+        }
+        let n = due.iter().filter(|&&d| d == ATTITUDE_DATA::ID).count();
+        assert_eq!(n, 100, "20 Hz × 0.5 over 10 s");
+        due.clear();
+        let mut off = Schedule::with_rate_mult(0.0);
+        for k in 0..5000u64 {
+            off.due(k * 2000, &mut due);
+        }
+        assert!(due.is_empty());
     }
 
     #[test]
