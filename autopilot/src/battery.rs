@@ -6,7 +6,7 @@
 //! 3S, 5000 mAh. Electrical power is momentum-theory rotor power over an
 //! overall efficiency, P = Σ f_i^{3/2} / √(2ρA) / η, with 10-inch rotors
 //! (A = π·0.127² m²), ρ = 1.225 kg/m³ and η = 0.35 (figure of merit × motor and
-//! ESC efficiency), plus 5 W of avionics: about 190 W in hover, a 9-minute pack,
+//! ESC efficiency), plus 5 W of avionics: about 190 W in hover, a 16-minute pack,
 //! close to what small quadrotors of this mass achieve. Cell voltage falls
 //! linearly from 4.2 V full to 3.5 V empty, less an internal-resistance drop.
 
@@ -96,7 +96,7 @@ mod tests {
             b.step(0.1, &[f; 4]);
             t += 0.1;
         }
-        assert!((300.0..900.0).contains(&t), "endurance {t} s");
+        assert!((600.0..1200.0).contains(&t), "endurance {t} s");
         assert!(b.voltage_v < CELLS * CELL_EMPTY_V + 0.01);
     }
 
