@@ -178,6 +178,16 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// A mission file's transfer and tracking reference as off-board set-points:
+    /// CSV, one row per sample, in MAVLink's NED frame (SET_POSITION_TARGET_LOCAL_NED
+    /// fields), time from the end of the take-off hover.
+    Reference {
+        /// Mission file (TOML).
+        mission: PathBuf,
+        /// Samples per second.
+        #[arg(long, default_value_t = 50.0)]
+        rate_hz: f64,
+    },
     /// A mission file as the MISSION_ITEM_INT list a ground station uploads
     /// (JSON: one object per item, pymavlink's `mission_item_int_send` fields).
     MissionItems {
@@ -535,6 +545,17 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Reference { mission, rate_hz } => {
+            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            if !(rate_hz.is_finite() && (1.0..=1000.0).contains(&rate_hz)) {
+                return Err(format!("--rate-hz must be in [1, 1000] (got {rate_hz})"));
+            }
+            out_part!(
+                "{}",
+                shell::reference::csv(&file, rate_hz).map_err(|e| e.to_string())?
+            );
             Ok(ExitCode::SUCCESS)
         }
         Cmd::MissionItems { mission } => {
