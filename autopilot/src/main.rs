@@ -105,6 +105,10 @@ enum Cmd {
         /// (default: params.txt in the log root).
         #[arg(long)]
         param_file: Option<PathBuf>,
+        /// MAVLink 2 signing key (32 bytes, or 64 hex digits): sign telemetry,
+        /// accept only signed commands (docs/mavlink.md "Signing").
+        #[arg(long, value_name = "FILE")]
+        signing_key: Option<PathBuf>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -240,6 +244,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             gcs,
             tcp,
             param_file,
+            signing_key,
         } => {
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
@@ -269,6 +274,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_links,
                 gcs_tcp_port: tcp,
                 param_file,
+                signing_key,
             };
             run.serve().map_err(|e| e.to_string())
         }
@@ -303,6 +309,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_links: None,
                 gcs_tcp_port: None,
                 param_file: None,
+                signing_key: None,
             };
             run.fly(&file, json).map_err(|e| e.to_string())
         }
@@ -401,6 +408,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_links: None,
                 gcs_tcp_port: None,
                 param_file: None,
+                signing_key: None,
             };
             let mut rtf = Vec::new();
             let mut peaks = (0u64, 0u64);

@@ -98,6 +98,7 @@ impl Driver for ServeDriver {
             mission_id: self.gcs.mission_opaque_id(),
             sim_link_ok: true,
             rx_bad: self.gcs.links().counters().rx_bad,
+            rx_unsigned: self.gcs.unsigned_rejected(),
         };
         self.gcs.send_outgoing(&snap, events);
     }

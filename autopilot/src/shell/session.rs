@@ -50,6 +50,8 @@ pub struct Session<'a> {
     /// Parameter file (`--param-file`); None: the configuration's, else
     /// `params.txt` in the log root.
     pub param_file: Option<PathBuf>,
+    /// MAVLink 2 signing key file (`--signing-key`); None: signing off.
+    pub signing_key: Option<PathBuf>,
 }
 
 /// Mission mode: the Appendix B commander, recording what it flew.
@@ -282,6 +284,18 @@ impl Session<'_> {
                 }
             }
         }
+        let signing = match &self.signing_key {
+            Some(path) => {
+                let bytes = std::fs::read(path).map_err(|e| {
+                    ShellError::Setup(format!("--signing-key {}: {e}", path.display()))
+                })?;
+                let key = super::gcs::links::parse_signing_key(&bytes).map_err(|e| {
+                    ShellError::Setup(format!("--signing-key {}: {e}", path.display()))
+                })?;
+                Some((key, path.clone()))
+            }
+            None => None,
+        };
         let mut r = self.start("sitl", (0.0, 0.0, 0.0))?;
         r.pilot.apply_config(&params.config().autopilot);
         let origin = self.cfg.gcs.origin;
@@ -293,6 +307,7 @@ impl Session<'_> {
             param_file,
             origin,
             rate_mult: params.extra().telemetry_rate_mult,
+            signing,
         })
         .map_err(|e| ShellError::Setup(format!("ground-station link: {e}")))?;
         eprintln!(

@@ -52,6 +52,9 @@ pub struct LinkCounters {
     pub rx_msgs: u64,
     /// Frames dropped: bad CRC, garbage, truncated.
     pub rx_bad: u64,
+    /// Frames dropped by the signing policy: unsigned, bad signature, replayed
+    /// or stale timestamp.
+    pub rx_unsigned: u64,
     pub tx_msgs: u64,
     pub tx_errors: u64,
 }
@@ -134,6 +137,42 @@ pub struct Links {
     /// Frames received since the last [`Links::take_received_frames`] (the
     /// telemetry log records them).
     received: Vec<Vec<u8>>,
+    /// MAVLink 2 signing, when a key is configured (docs/mavlink.md "Signing").
+    signing: Option<mavlink::SigningData>,
+}
+
+/// Messages accepted unsigned while signing is on (PX4's rule: a ground
+/// station that does not sign still sees the vehicle and the radio).
+const UNSIGNED_OK: [u32; 2] = [0, 109]; // HEARTBEAT, RADIO_STATUS
+
+/// A signing key: 32 raw bytes, or 64 hexadecimal characters (a file made by
+/// `head -c 32 /dev/urandom`, or the SHA-256 of a MAVProxy passphrase).
+pub fn parse_signing_key(bytes: &[u8]) -> Result<[u8; 32], String> {
+    if bytes.len() == 32 {
+        let mut k = [0u8; 32];
+        k.copy_from_slice(bytes);
+        return Ok(k);
+    }
+    let text = std::str::from_utf8(bytes)
+        .map_err(|_| {
+            format!(
+                "a key is 32 bytes or 64 hex digits (got {} bytes)",
+                bytes.len()
+            )
+        })?
+        .trim();
+    if text.len() != 64 || !text.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(format!(
+            "a key is 32 bytes or 64 hex digits (got {} characters)",
+            text.len()
+        ));
+    }
+    let mut k = [0u8; 32];
+    for (i, byte) in k.iter_mut().enumerate() {
+        *byte = u8::from_str_radix(&text[2 * i..2 * i + 2], 16)
+            .map_err(|e| format!("hex digit {}: {e}", 2 * i))?;
+    }
+    Ok(k)
 }
 
 fn decode(raw: &mavlink::MAVLinkMessageRaw) -> Decoded {
@@ -224,6 +263,7 @@ impl Links {
             },
             counters: LinkCounters::default(),
             received: Vec::new(),
+            signing: None,
         })
     }
 
@@ -236,6 +276,34 @@ impl Links {
     #[cfg(test)]
     pub fn tcp_local_addr(&self) -> Option<SocketAddr> {
         self.listener.as_ref().and_then(|l| l.local_addr().ok())
+    }
+
+    /// Turns signing on with `key` (or off with None): outgoing frames are
+    /// signed, incoming ones must be (but HEARTBEAT and RADIO_STATUS).
+    pub fn set_signing_key(&mut self, key: Option<[u8; 32]>) {
+        self.signing = key.map(|k| {
+            mavlink::SigningData::from_config(mavlink::SigningConfig::new(k, 0, true, false))
+        });
+    }
+
+    pub fn signing_enabled(&self) -> bool {
+        self.signing.is_some()
+    }
+
+    /// Whether the signing policy lets `raw` in (always, with signing off).
+    fn admit(&mut self, raw: &mavlink::MAVLinkMessageRaw) -> bool {
+        let Some(sd) = &self.signing else {
+            return true;
+        };
+        let ok = UNSIGNED_OK.contains(&raw.message_id())
+            || match raw {
+                mavlink::MAVLinkMessageRaw::V1(_) => false,
+                mavlink::MAVLinkMessageRaw::V2(r) => sd.verify_signature(r),
+            };
+        if !ok {
+            self.counters.rx_unsigned += 1;
+        }
+        ok
     }
 
     pub fn counters(&self) -> LinkCounters {
@@ -285,6 +353,9 @@ impl Links {
                     match reader.read_any_raw_message::<MavMessage>() {
                         Ok(raw) => {
                             used += raw_bytes(&raw).len();
+                            if !self.admit(&raw) {
+                                continue;
+                            }
                             self.counters.rx_msgs += 1;
                             self.received.push(raw_bytes(&raw).to_vec());
                             out.push(Incoming {
@@ -327,6 +398,9 @@ impl Links {
             loop {
                 match self.tcp[ti].reader.read_any_raw_message::<MavMessage>() {
                     Ok(raw) => {
+                        if !self.admit(&raw) {
+                            continue;
+                        }
                         self.counters.rx_msgs += 1;
                         self.received.push(raw_bytes(&raw).to_vec());
                         out.push(Incoming {
@@ -413,7 +487,8 @@ impl Links {
 
     fn encode(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
         let mut buf = Vec::with_capacity(64);
-        let ok = mavlink::write_v2_msg(&mut buf, self.header, msg).is_ok();
+        let ok =
+            mavlink::write_v2_msg_signed(&mut buf, self.header, msg, self.signing.as_ref()).is_ok();
         self.header.sequence = self.header.sequence.wrapping_add(1);
         if !ok {
             self.counters.tx_errors += 1;
@@ -478,7 +553,7 @@ impl Links {
         command: u16,
     ) -> Option<Vec<u8>> {
         let mut b = self.encode(&MavMessage::COMMAND_ACK(ack.clone()))?;
-        patch_command_ack(&mut b, command)?;
+        patch_command_ack(&mut b, command, self.signing.as_ref())?;
         self.send_bytes(peer, &b);
         Some(b)
     }
@@ -489,25 +564,53 @@ impl Links {
     }
 }
 
-/// Writes `command` into a MAVLink 2 COMMAND_ACK frame and fixes its CRC
-/// (None if the frame is not an unsigned v2 COMMAND_ACK of sane length).
-fn patch_command_ack(frame: &mut [u8], command: u16) -> Option<()> {
+/// Writes `command` into a MAVLink 2 COMMAND_ACK frame, fixes its CRC and, for a
+/// signed frame, signs it again (None if the frame is not a v2 COMMAND_ACK).
+fn patch_command_ack(
+    frame: &mut Vec<u8>,
+    command: u16,
+    signing: Option<&mavlink::SigningData>,
+) -> Option<()> {
     use mavlink::dialects::common::COMMAND_ACK_DATA;
     use mavlink::MessageData;
     const HEADER: usize = 10;
+    const SIGNATURE: usize = 13;
     let len = usize::from(*frame.get(1)?);
+    let signed = *frame.get(2)? == 1;
     let msg_id = u32::from_le_bytes([*frame.get(7)?, *frame.get(8)?, *frame.get(9)?, 0]);
+    let total = HEADER + len + 2 + if signed { SIGNATURE } else { 0 };
     if frame.first() != Some(&mavlink::MAV_STX_V2)
-        || frame.get(2) != Some(&0)
+        || *frame.get(2)? > 1
         || msg_id != COMMAND_ACK_DATA::ID
-        || len < 2
-        || frame.len() != HEADER + len + 2
+        || frame.len() != total
+        || signed != signing.is_some()
     {
         return None;
     }
-    frame[HEADER..HEADER + 2].copy_from_slice(&command.to_le_bytes());
-    let crc = mavlink::calculate_crc(&frame[1..HEADER + len], COMMAND_ACK_DATA::EXTRA_CRC);
-    frame[HEADER + len..].copy_from_slice(&crc.to_le_bytes());
+    // The payload zero-extended, the command written, trailing zeros trimmed
+    // again (MAVLink 2 truncation, at least one byte).
+    let mut payload = frame[HEADER..HEADER + len].to_vec();
+    payload.resize(payload.len().max(2), 0);
+    payload[..2].copy_from_slice(&command.to_le_bytes());
+    let keep = payload.iter().rposition(|&b| b != 0).map_or(1, |i| i + 1);
+    payload.truncate(keep);
+    let mut f = frame[..HEADER].to_vec();
+    f[1] = payload.len() as u8;
+    f.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(&f[1..], COMMAND_ACK_DATA::EXTRA_CRC);
+    f.extend_from_slice(&crc.to_le_bytes());
+    if signed {
+        f.extend_from_slice(&[0u8; SIGNATURE]);
+    }
+    *frame = f;
+    if let Some(sd) = signing {
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        raw.as_mut_slice()
+            .get_mut(..frame.len())?
+            .copy_from_slice(frame);
+        sd.sign_message(&mut raw);
+        *frame = raw.raw_bytes().to_vec();
+    }
     Some(())
 }
 
@@ -672,6 +775,81 @@ mod tests {
             50000
         );
         assert_eq!(raw.payload()[2], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+    }
+
+    fn signed_frame(msg: &MavMessage, key: [u8; 32], seq: u8) -> Vec<u8> {
+        let sd =
+            mavlink::SigningData::from_config(mavlink::SigningConfig::new(key, 1, true, false));
+        let h = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: seq,
+        };
+        let mut b = Vec::new();
+        mavlink::write_v2_msg_signed(&mut b, h, msg, Some(&sd)).unwrap();
+        b
+    }
+
+    #[test]
+    fn signing_admits_signed_heartbeats_and_rejects_the_rest() {
+        let key = [7u8; 32];
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut links =
+            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        links.set_signing_key(Some(key));
+        let port = links.udp_local_addr(0).unwrap().port();
+        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: 1,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            ..Default::default()
+        });
+        let good = signed_frame(&cmd, key, 1);
+        let wrong_key = signed_frame(&cmd, [8u8; 32], 2);
+        for f in [
+            frame(&hb(), false), // unsigned heartbeat: admitted
+            frame(&cmd, false),  // unsigned command: rejected
+            wrong_key,           // bad signature: rejected
+            good.clone(),        // signed: admitted
+            good,                // the same again (replay): rejected
+        ] {
+            gcs.send_to(&f, ("127.0.0.1", port)).unwrap();
+        }
+        let got = poll_until(&mut links, 2);
+        std::thread::sleep(Duration::from_millis(50));
+        let mut rest = Vec::new();
+        links.poll(&mut rest);
+        assert_eq!(got.len() + rest.len(), 2, "heartbeat + one signed command");
+        assert_eq!(links.counters().rx_unsigned, 3);
+        // Outgoing frames are signed (incompatibility flag 1, 13 more bytes),
+        // also the patched ACK of an unknown command.
+        let ack = COMMAND_ACK_DATA::default();
+        let f = links.send_ack_for_unknown(0, &ack, 50000).unwrap();
+        assert_eq!(f[2], 1);
+        let sd =
+            mavlink::SigningData::from_config(mavlink::SigningConfig::new(key, 0, false, false));
+        let mut r = mavlink::MavlinkReader::new(&f[..]);
+        let raw = r.read_any_raw_message::<MavMessage>().unwrap();
+        let mavlink::MAVLinkMessageRaw::V2(v2) = raw else {
+            panic!("v2")
+        };
+        assert!(
+            sd.verify_signature(&v2),
+            "our signature checks with the key"
+        );
+        assert_eq!(
+            u16::from_le_bytes([v2.payload()[0], v2.payload()[1]]),
+            50000
+        );
+    }
+
+    #[test]
+    fn signing_keys_parse() {
+        assert_eq!(parse_signing_key(&[1u8; 32]), Ok([1u8; 32]));
+        let hex = "00ff".repeat(16);
+        let k = parse_signing_key(hex.as_bytes()).unwrap();
+        assert_eq!((k[0], k[1]), (0, 255));
+        assert!(parse_signing_key(b"short").is_err());
+        assert!(parse_signing_key("zz".repeat(32).as_bytes()).is_err());
     }
 
     #[test]

@@ -48,6 +48,9 @@ pub struct GcsSetup<'a> {
     pub origin: simlink::frames::GeoOrigin,
     /// MAV_RATE_MULT at start.
     pub rate_mult: f64,
+    /// MAVLink 2 signing: the key and the file it came from (SETUP_SIGNING
+    /// writes a new key there).
+    pub signing: Option<([u8; 32], PathBuf)>,
 }
 
 /// What the vehicle is, for one tick of message handling.
@@ -87,6 +90,7 @@ pub struct Gcs {
     events: Option<std::io::BufWriter<std::fs::File>>,
     tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
+    signing_key_file: Option<PathBuf>,
     wall0: Instant,
 }
 
@@ -106,7 +110,8 @@ impl Gcs {
             system: setup.system_id,
             component: 1,
         };
-        let links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
+        let mut links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
+        links.set_signing_key(setup.signing.as_ref().map(|(k, _)| *k));
         let events = std::fs::File::create(setup.log_dir.join("events.log"))
             .ok()
             .map(std::io::BufWriter::new);
@@ -127,6 +132,7 @@ impl Gcs {
             events,
             tlog,
             param_file: setup.param_file.clone(),
+            signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
         })
     }
@@ -256,6 +262,9 @@ impl Gcs {
                     }),
                 });
             }
+            MavMessage::SETUP_SIGNING(k) if self.ids.is_for_us(k.target_system) => {
+                self.setup_signing(m.peer, k, v.t_us);
+            }
             MavMessage::TIMESYNC(t) if t.tc1 == 0 => {
                 self.replies.push(Reply {
                     peer: m.peer,
@@ -269,6 +278,45 @@ impl Gcs {
             }
             _ => {}
         }
+    }
+
+    /// SETUP_SIGNING: only a signed one gets here while signing is on (the
+    /// link admits nothing else), so the key changes only by its owner's say.
+    /// A new key is written to the key file (temporary file, then rename); an
+    /// all-zero key turns signing off until restart (the file is kept).
+    fn setup_signing(&mut self, peer: usize, k: &SETUP_SIGNING_DATA, t_us: u64) {
+        if !self.links.signing_enabled() {
+            self.text_to(
+                peer,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "SETUP_SIGNING refused: signing is off (start with --signing-key FILE)",
+            );
+            return;
+        }
+        if k.secret_key.iter().all(|&b| b == 0) {
+            self.links.set_signing_key(None);
+            self.log_event(t_us, "SIGNING turned off by SETUP_SIGNING");
+            self.text_to(peer, MavSeverity::MAV_SEVERITY_NOTICE, "Signing off");
+            return;
+        }
+        let saved = match &self.signing_key_file {
+            Some(path) => write_key_file(path, &k.secret_key),
+            None => Ok(()),
+        };
+        self.links.set_signing_key(Some(k.secret_key));
+        match saved {
+            Ok(()) => self.log_event(t_us, "SIGNING key changed by SETUP_SIGNING"),
+            Err(e) => {
+                let text = format!("Signing key changed, but not saved: {e}");
+                self.log_event(t_us, &text);
+                self.text_to(peer, MavSeverity::MAV_SEVERITY_WARNING, &text);
+            }
+        }
+    }
+
+    /// Frames dropped by the signing policy so far.
+    pub fn unsigned_rejected(&self) -> u64 {
+        self.links.counters().rx_unsigned
     }
 
     fn refuse_param(&mut self, peer: usize, name: &str, table: &ParamTable, why: &str) {
@@ -465,6 +513,7 @@ impl Gcs {
             mission_id: self.missions.opaque_id(),
             sim_link_ok: true,
             rx_bad: self.links.counters().rx_bad,
+            rx_unsigned: self.links.counters().rx_unsigned,
         };
         telemetry::build(id, &snap, self.ids.system)
     }
@@ -586,6 +635,19 @@ impl Gcs {
             t.flush();
         }
     }
+}
+
+/// Writes a key as 64 hex digits, atomically (temporary file, then rename).
+fn write_key_file(path: &Path, key: &[u8; 32]) -> std::io::Result<()> {
+    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(hex.as_bytes())?;
+        f.write_all(b"\n")?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
 }
 
 impl Drop for Gcs {

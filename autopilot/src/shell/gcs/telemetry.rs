@@ -35,6 +35,8 @@ pub struct Snapshot<'a> {
     /// The simulator link is up (sensors arriving).
     pub sim_link_ok: bool,
     pub rx_bad: u64,
+    /// Frames dropped by the signing policy (SYS_STATUS.errors_count1).
+    pub rx_unsigned: u64,
 }
 
 impl Snapshot<'_> {
@@ -130,7 +132,12 @@ impl Schedule {
     }
 
     /// Interval of `id`, µs (0 off), None if unknown (MESSAGE_INTERVAL reply).
+    /// The heartbeat is no scheduled stream, but it goes out once per second
+    /// of simulation time (the router's), so that is its interval.
     pub fn interval_us(&self, id: u32) -> Option<u64> {
+        if id == HEARTBEAT_DATA::ID {
+            return Some(1_000_000);
+        }
         self.streams.iter().find(|s| s.0 == id).map(|s| s.1)
     }
 
@@ -306,6 +313,7 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
                 current_battery: (s.battery.current_a * 100.0) as i16,
                 battery_remaining: (s.battery.remaining() * 100.0).round() as i8,
                 errors_comm: s.rx_bad.min(u64::from(u16::MAX)) as u16,
+                errors_count1: s.rx_unsigned.min(u64::from(u16::MAX)) as u16,
                 ..Default::default()
             })
         }
@@ -580,6 +588,7 @@ mod tests {
         assert_eq!(count(SYS_STATUS_DATA::ID), 0);
         assert!(s.set_interval(ATTITUDE_DATA::ID, 0.0));
         assert_eq!(s.interval_us(ATTITUDE_DATA::ID), Some(50_000));
+        assert_eq!(s.interval_us(HEARTBEAT_DATA::ID), Some(1_000_000));
     }
 
     #[test]
