@@ -96,6 +96,17 @@ pub struct ExtraParams {
     /// Multiplier of every default telemetry rate (MAV_RATE_MULT); 0 streams
     /// nothing but the heartbeat. Choice: 1 (docs/mavlink.md's rates).
     pub telemetry_rate_mult: f64,
+    /// Ground-station link loss action (NAV_DLL_ACT): 0 none, 1 hold then
+    /// land, 2 return, 3 land. Choice: 1, the default.
+    pub gcs_loss_action: u8,
+    /// Battery fraction that warns (BAT_LOW_THR). Choice: 0.25 (PX4 0.15 is
+    /// for large packs flown far; a lab vehicle can afford to warn early).
+    pub battery_low: f64,
+    /// Battery fraction that lands (BAT_CRIT_THR). Choice: 0.15.
+    pub battery_critical: f64,
+    /// Simulated battery drain multiplier (SIM_BAT_DRAIN): 1 real, more to
+    /// test the low-battery failsafe in seconds. Choice: 1.
+    pub battery_drain_mult: f64,
 }
 
 impl Default for ExtraParams {
@@ -112,6 +123,10 @@ impl Default for ExtraParams {
             offboard_loss_action: 0,
             fence_action: 1,
             telemetry_rate_mult: 1.0,
+            gcs_loss_action: 1,
+            battery_low: 0.25,
+            battery_critical: 0.15,
+            battery_drain_mult: 1.0,
         }
     }
 }
@@ -148,6 +163,18 @@ impl ExtraParams {
                 self.telemetry_rate_mult,
                 "MAV_RATE_MULT",
             ),
+            (
+                "gcs_loss_action",
+                f64::from(self.gcs_loss_action),
+                "NAV_DLL_ACT",
+            ),
+            ("battery_low", self.battery_low, "BAT_LOW_THR"),
+            ("battery_critical", self.battery_critical, "BAT_CRIT_THR"),
+            (
+                "battery_drain_mult",
+                self.battery_drain_mult,
+                "SIM_BAT_DRAIN",
+            ),
         ] {
             let (min, max) = index_of(def)
                 .and_then(|i| DEFS.get(i))
@@ -155,6 +182,12 @@ impl ExtraParams {
             if !(v.is_finite() && v >= min && v <= max) {
                 return Err(format!("{key}: must be in [{min}, {max}] (got {v})"));
             }
+        }
+        if self.battery_critical >= self.battery_low {
+            return Err(format!(
+                "battery_critical: must be below battery_low (BAT_LOW_THR {}) (got {})",
+                self.battery_low, self.battery_critical
+            ));
         }
         Ok(())
     }
@@ -604,6 +637,18 @@ table! {
     { name: "MAV_RATE_MULT", ty: Real32, unit: "1", min: 0.0, max: 10.0,
       description: "Multiplier of the default telemetry rates; 0: heartbeat only (choice: 1)" }
       => extra_real!(telemetry_rate_mult);
+    { name: "NAV_DLL_ACT", ty: Int32, unit: "", min: 0.0, max: 3.0,
+      description: "Ground-station link loss: 0 none, 1 hold then land, 2 return, 3 land (choice: 1)" }
+      => extra_int!(gcs_loss_action);
+    { name: "BAT_LOW_THR", ty: Real32, unit: "1", min: 0.05, max: 0.9,
+      description: "Battery fraction that warns (choice: 0.25)" }
+      => extra_real!(battery_low);
+    { name: "BAT_CRIT_THR", ty: Real32, unit: "1", min: 0.02, max: 0.8,
+      description: "Battery fraction that lands (choice: 0.15)" }
+      => extra_real!(battery_critical);
+    { name: "SIM_BAT_DRAIN", ty: Real32, unit: "1", min: 0.0, max: 1000.0,
+      description: "Simulated battery drain multiplier, for failsafe tests (choice: 1)" }
+      => extra_real!(battery_drain_mult);
 }
 
 #[cfg(test)]

@@ -117,6 +117,27 @@ impl Pilot {
         self.recovery_ticks
     }
 
+    /// The blind descent (motion capture lost): [`recovery::descent_wrench`] on the
+    /// dead-reckoned estimate, through the same allocation as [`Pilot::control`].
+    pub fn control_blind_descent(&mut self, time_us: u64, v_down_mps: f64) -> PilotOutput {
+        let estimate = self.estimator.state(time_us);
+        let rotor_cmd_n = match estimate {
+            Some(state) => {
+                let wrench = recovery::descent_wrench(&state, &self.airframe, v_down_mps);
+                self.mixer
+                    .allocate(&wrench, self.airframe.rotor_max_n)
+                    .forces_n
+            }
+            None => [0.0; 4],
+        };
+        PilotOutput {
+            estimate,
+            output: None,
+            rotor_cmd_n,
+            recovery: true,
+        }
+    }
+
     /// One control tick at `time_us` over the period `dt_s`; motors off when not armed.
     pub fn control(
         &mut self,

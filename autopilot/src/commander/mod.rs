@@ -54,7 +54,43 @@ pub struct CommanderConfig {
     pub offboard_loss_action: LossAction,
     /// A vehicle outside the geofence (GF_ACTION).
     pub fence_action: FenceAction,
+    /// Ground-station heartbeat loss before the data-link failsafe, s
+    /// (COM_DL_LOSS_T); the hold of action 1 lasts as long again.
+    pub gcs_loss_s: f64,
+    /// Data-link failsafe action (NAV_DLL_ACT).
+    pub gcs_loss_action: GcsLossAction,
+    /// Battery fraction that warns (BAT_LOW_THR).
+    pub battery_low: f64,
+    /// Battery fraction that lands (BAT_CRIT_THR).
+    pub battery_critical: f64,
 }
+
+/// What a lost ground-station link does (NAV_DLL_ACT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GcsLossAction {
+    None,
+    HoldThenLand,
+    Return,
+    Land,
+}
+
+impl GcsLossAction {
+    /// NAV_DLL_ACT's value (out-of-range codes land).
+    pub fn from_code(c: u8) -> Self {
+        match c {
+            0 => GcsLossAction::None,
+            1 => GcsLossAction::HoldThenLand,
+            2 => GcsLossAction::Return,
+            _ => GcsLossAction::Land,
+        }
+    }
+}
+
+/// The blind descent after a motion-capture loss: the estimate's vertical
+/// velocity (accelerometer-integrated) is steered to this, m/s. Choice: 0.3
+/// m/s, well under the 0.5 m/s touchdown limit with margin for the estimate's
+/// drift (a few cm/s over a 3 m descent).
+pub const BLIND_DESCENT_MPS: f64 = 0.3;
 
 /// What follows the off-board loss hold (COM_OBL_ACT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,6 +150,10 @@ impl CommanderConfig {
             max_distance_m: x.fence_distance_m,
             offboard_loss_action: LossAction::from_code(x.offboard_loss_action),
             fence_action: FenceAction::from_code(x.fence_action),
+            gcs_loss_s: x.gcs_loss_s,
+            gcs_loss_action: GcsLossAction::from_code(x.gcs_loss_action),
+            battery_low: x.battery_low,
+            battery_critical: x.battery_critical,
         }
     }
 }
@@ -130,6 +170,10 @@ impl Default for CommanderConfig {
             max_distance_m: 5.0,
             offboard_loss_action: LossAction::Land,
             fence_action: FenceAction::Hold,
+            gcs_loss_s: 5.0,
+            gcs_loss_action: GcsLossAction::HoldThenLand,
+            battery_low: 0.25,
+            battery_critical: 0.15,
         }
     }
 }
@@ -226,6 +270,9 @@ pub struct CommanderOutput {
     pub landed_state: LandedState,
     /// Phase code for the log: 0-4 as the mission phases, 5 hold, 6 off-board.
     pub phase_code: f64,
+    /// The motion capture is lost in flight: fly the blind descent (level
+    /// attitude, vertical speed [`BLIND_DESCENT_MPS`]) instead of the set-point.
+    pub descend_blind: bool,
 }
 
 /// MISSION_CURRENT.mission_state as the commander knows it.
@@ -280,6 +327,19 @@ pub struct Commander {
     armed_on_ground_since_us: Option<u64>,
     /// Outside the geofence now (the action fires once per breach).
     fence_breached: bool,
+    /// Last ground-station heartbeat (None: no ground station seen yet).
+    gcs_seen_us: Option<u64>,
+    /// The data-link failsafe fired at this time (cleared by a heartbeat).
+    gcs_lost_us: Option<u64>,
+    /// Estimator health and battery, from the shell before each update.
+    estimate_ok: bool,
+    battery_remaining: f64,
+    battery_warned: bool,
+    battery_landing: bool,
+    /// Blind descent since (motion capture lost in flight), and since when the
+    /// vertical speed estimate has been still (touchdown).
+    blind_since_us: Option<u64>,
+    blind_still_since_us: Option<u64>,
     events: Vec<Event>,
     t_us: u64,
     last_output: CommanderOutput,
@@ -317,6 +377,14 @@ impl Commander {
             mission_complete: false,
             armed_on_ground_since_us: None,
             fence_breached: false,
+            gcs_seen_us: None,
+            gcs_lost_us: None,
+            estimate_ok: true,
+            battery_remaining: 1.0,
+            battery_warned: false,
+            battery_landing: false,
+            blind_since_us: None,
+            blind_still_since_us: None,
             events: Vec::new(),
             t_us: 0,
             last_output: CommanderOutput {
@@ -326,6 +394,7 @@ impl Commander {
                 mode: FlightMode::Posctl,
                 landed_state: LandedState::OnGround,
                 phase_code: 4.0,
+                descend_blind: false,
             },
         }
     }
@@ -444,6 +513,23 @@ impl Commander {
         }
     }
 
+    /// A ground station's HEARTBEAT arrived (the data-link failsafe watches
+    /// these, and only once one was seen).
+    pub fn gcs_heartbeat(&mut self, t_us: u64) {
+        self.gcs_seen_us = Some(t_us);
+        if self.gcs_lost_us.take().is_some() {
+            self.events
+                .push(text(Severity::Info, "Ground station link regained"));
+        }
+    }
+
+    /// The estimator's health and the battery's remaining fraction, before
+    /// each [`Commander::update`].
+    pub fn set_health(&mut self, estimate_ok: bool, battery_remaining: f64) {
+        self.estimate_ok = estimate_ok;
+        self.battery_remaining = battery_remaining;
+    }
+
     /// An off-board set-point arrived.
     pub fn offboard_setpoint(&mut self, t_us: u64, target: OffboardTarget) {
         self.offboard.receive(t_us, target);
@@ -524,6 +610,12 @@ impl Commander {
             }
             if self.mode == FlightMode::Mission && self.mission.sequence.legs.is_empty() {
                 return Err(Refusal::NotNow("Arming denied: no mission".into()));
+            }
+            if self.battery_remaining <= self.cfg.battery_critical {
+                return Err(Refusal::NotNow(format!(
+                    "Arming denied: battery critical ({:.0} %)",
+                    self.battery_remaining * 100.0
+                )));
             }
             if self.mode == FlightMode::Offboard && !self.offboard_streaming(t_us) {
                 return Err(Refusal::NotNow(
@@ -823,6 +915,11 @@ impl Commander {
             self.offboard_tick(t_us);
         }
         self.fence_check(t_us);
+        self.gcs_check(t_us);
+        self.battery_check(t_us);
+        if self.blind_check(t_us) {
+            return self.output(self.armed, false, 3.0);
+        }
         let mut phase_code = 5.0;
         if let Some((runner, purpose)) = self.runner.as_mut() {
             let purpose = *purpose;
@@ -864,6 +961,102 @@ impl Commander {
         let since = *self.armed_on_ground_since_us.get_or_insert(t_us);
         if (t_us.saturating_sub(since) as f64) * 1e-6 > self.cfg.disarm_preflight_s {
             self.disarm("Disarmed: no take-off (COM_DISARM_PRFLT)");
+        }
+    }
+
+    /// Motion capture lost in flight: the blind descent until the vertical
+    /// speed estimate has been still (|v̂_z| < 0.1 m/s) for 1 s after at least
+    /// 1 s of descent, then disarm. Returns true while it flies.
+    fn blind_check(&mut self, t_us: u64) -> bool {
+        if self.blind_since_us.is_none() {
+            if self.estimate_ok || !self.airborne {
+                return false;
+            }
+            self.blind_since_us = Some(t_us);
+            self.runner = None;
+            self.mode = FlightMode::Land;
+            self.events.push(text(
+                Severity::Critical,
+                "Motion capture lost: blind descent (level, 0.3 m/s)",
+            ));
+        }
+        let since = self.blind_since_us.unwrap_or(t_us);
+        let vz = self.last_obs.map_or(0.0, |o| o.vel_mps.z);
+        let descending_s = t_us.saturating_sub(since) as f64 * 1e-6;
+        if vz.abs() < 0.1 && descending_s > 1.0 {
+            let still = *self.blind_still_since_us.get_or_insert(t_us);
+            if t_us.saturating_sub(still) >= 1_000_000 {
+                self.blind_since_us = None;
+                self.blind_still_since_us = None;
+                self.airborne = false;
+                self.disarm("Blind descent: touchdown, disarmed");
+                self.mode = FlightMode::Posctl;
+                return false;
+            }
+        } else {
+            self.blind_still_since_us = None;
+        }
+        true
+    }
+
+    fn gcs_check(&mut self, t_us: u64) {
+        let (Some(seen), None) = (self.gcs_seen_us, self.gcs_lost_us) else {
+            // No ground station yet, or the failsafe already running: the
+            // hold-then-land stage is handled below.
+            if let (Some(lost), GcsLossAction::HoldThenLand) =
+                (self.gcs_lost_us, self.cfg.gcs_loss_action)
+            {
+                let held_s = t_us.saturating_sub(lost) as f64 * 1e-6;
+                if held_s > self.cfg.gcs_loss_s && self.mode == FlightMode::Loiter && !self.landed()
+                {
+                    self.events.push(text(
+                        Severity::Critical,
+                        "Ground station still lost: landing",
+                    ));
+                    let _ = self.set_mode(t_us, FlightMode::Land);
+                }
+            }
+            return;
+        };
+        let age_s = t_us.saturating_sub(seen) as f64 * 1e-6;
+        if age_s <= self.cfg.gcs_loss_s || self.cfg.gcs_loss_action == GcsLossAction::None {
+            return;
+        }
+        self.gcs_lost_us = Some(t_us);
+        if self.landed() {
+            return;
+        }
+        let (what, mode) = match self.cfg.gcs_loss_action {
+            GcsLossAction::None => return,
+            GcsLossAction::HoldThenLand => ("holding, then landing", FlightMode::Loiter),
+            GcsLossAction::Return => ("returning", FlightMode::Rtl),
+            GcsLossAction::Land => ("landing", FlightMode::Land),
+        };
+        self.events.push(text(
+            Severity::Critical,
+            format!("Ground station link lost ({age_s:.1} s): {what}"),
+        ));
+        let _ = self.set_mode(t_us, mode);
+    }
+
+    fn battery_check(&mut self, t_us: u64) {
+        let r = self.battery_remaining;
+        if r <= self.cfg.battery_low && !self.battery_warned {
+            self.battery_warned = true;
+            self.events.push(text(
+                Severity::Warning,
+                format!("Battery low: {:.0} % remaining", r * 100.0),
+            ));
+        }
+        if r <= self.cfg.battery_critical && !self.battery_landing {
+            self.battery_landing = true;
+            self.events.push(text(
+                Severity::Critical,
+                format!("Battery critical ({:.0} %): landing", r * 100.0),
+            ));
+            if !self.landed() && self.mode != FlightMode::Land {
+                let _ = self.set_mode(t_us, FlightMode::Land);
+            }
         }
     }
 
@@ -1007,6 +1200,7 @@ impl Commander {
             mode: self.mode,
             landed_state,
             phase_code,
+            descend_blind: armed && self.blind_since_us.is_some(),
         };
         self.last_output
     }

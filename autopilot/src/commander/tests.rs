@@ -29,7 +29,16 @@ impl Sim {
     fn step(&mut self) -> CommanderOutput {
         self.t_us += DT_US;
         let out = self.c.update(self.t_us, Some(&self.est));
-        if out.armed {
+        if out.armed && out.descend_blind {
+            // The blind descent: down at its speed until the floor.
+            let dz = BLIND_DESCENT_MPS * DT_US as f64 * 1e-6;
+            self.est.pos_m.z = (self.est.pos_m.z - dz).max(0.0);
+            self.est.vel_mps = if self.est.pos_m.z > 0.0 {
+                Vec3::new(0.0, 0.0, -BLIND_DESCENT_MPS)
+            } else {
+                Vec3::zeros()
+            };
+        } else if out.armed {
             let mut p = out.setpoint.pos_m;
             p.z = p.z.max(0.0);
             self.est.pos_m = p;
@@ -425,4 +434,90 @@ fn geofence_breach_by_an_offboard_stream_holds_once() {
         .filter(|t| t.contains("Geofence breached"))
         .count();
     assert_eq!(breaches, 1);
+}
+
+#[test]
+fn gcs_loss_holds_then_lands_only_after_a_gcs_was_seen() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    // No ground station heartbeat ever: nothing happens.
+    s.run_s(10.0);
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    assert!(!s.texts().iter().any(|t| t.contains("link lost")));
+    // A ground station appears, then goes quiet.
+    s.c.gcs_heartbeat(s.t_us);
+    s.run_s(4.9);
+    assert!(!s.texts().iter().any(|t| t.contains("link lost")));
+    s.run_s(0.2);
+    assert!(s.texts().iter().any(|t| t.contains("link lost")));
+    assert_eq!(s.c.mode(), FlightMode::Loiter, "hold first");
+    s.run_s(5.1);
+    assert_eq!(s.c.mode(), FlightMode::Land, "then land");
+    let o = s.run_s(20.0);
+    assert!(!o.armed);
+}
+
+#[test]
+fn gcs_regained_during_the_hold_cancels_the_landing() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    s.c.gcs_heartbeat(s.t_us);
+    s.run_s(5.5);
+    assert!(s.texts().iter().any(|t| t.contains("link lost")));
+    s.c.gcs_heartbeat(s.t_us);
+    s.run_s(8.0);
+    assert_eq!(s.c.mode(), FlightMode::Loiter, "stays holding, no landing");
+    assert!(s.texts().iter().any(|t| t.contains("regained")));
+}
+
+#[test]
+fn battery_warns_then_lands_and_blocks_arming() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    s.c.set_health(true, 0.24);
+    s.run_s(0.1);
+    assert!(s.texts().iter().any(|t| t.contains("Battery low")));
+    assert_eq!(s.c.mode(), FlightMode::Loiter);
+    s.c.set_health(true, 0.14);
+    s.run_s(0.1);
+    assert_eq!(s.c.mode(), FlightMode::Land);
+    let o = s.run_s(20.0);
+    assert!(!o.armed);
+    let warnings = s.texts().iter().filter(|t| t.contains("Battery")).count();
+    assert_eq!(warnings, 2, "each warning once");
+    let r = s.req(Request::Arm { force: false });
+    assert!(
+        matches!(r, Err(Refusal::NotNow(ref t)) if t.contains("battery")),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn motion_capture_loss_descends_blind_and_disarms() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    s.c.set_health(false, 1.0);
+    let o = s.run_s(0.1);
+    assert!(o.descend_blind);
+    assert_eq!(s.c.mode(), FlightMode::Land);
+    // 1 m at 0.3 m/s ≈ 3.3 s, then 1 s still.
+    let o = s.run_s(3.0);
+    assert!(o.armed && o.descend_blind);
+    let o = s.run_s(3.0);
+    assert!(!o.armed, "disarmed after touchdown");
+    assert!(!o.descend_blind);
+    let t = s.texts();
+    assert!(t.iter().any(|x| x.contains("Motion capture lost")));
+    assert!(t.iter().any(|x| x.contains("touchdown")));
+}
+
+#[test]
+fn motion_capture_loss_on_the_floor_is_not_a_descent() {
+    let mut s = Sim::new();
+    s.run_s(0.1);
+    s.c.set_health(false, 1.0);
+    let o = s.run_s(1.0);
+    assert!(!o.descend_blind);
+    let r = s.c.request(s.t_us, Request::Arm { force: false }, false);
+    assert!(matches!(r, Err(Refusal::NotNow(_))));
 }

@@ -31,9 +31,49 @@ pub fn level_wrench(state: &VehicleState, airframe: &Airframe) -> Wrench {
     }
 }
 
+/// The blind descent of a motion-capture loss: the attitude levelled as in
+/// [`level_wrench`] (from the gyro-propagated attitude), the thrust steering the
+/// accelerometer-integrated vertical velocity to `v_down_mps` (> 0, downwards):
+/// f = m (g + k_v (−v_down − v_z)) / r33, with k_v = 2 1/s (a 0.5 s time
+/// constant: quick, yet far below the attitude loop's bandwidth), and the
+/// thrust kept within [0.5, 1.5] m g so a bad estimate cannot drop or launch it.
+pub fn descent_wrench(state: &VehicleState, airframe: &Airframe, v_down_mps: f64) -> Wrench {
+    const K_V: f64 = 2.0;
+    let level = level_wrench(state, airframe);
+    let w = airframe.mass_kg * GRAVITY_MPS2;
+    let vz = state.vel_mps.z;
+    let r33 = state.rot[(2, 2)];
+    if !(vz.is_finite() && r33.is_finite()) {
+        return level;
+    }
+    let acc = K_V * (-v_down_mps.abs() - vz);
+    let thrust = airframe.mass_kg * (GRAVITY_MPS2 + acc) / r33.max(0.5);
+    Wrench {
+        thrust_n: thrust.clamp(0.5 * w, 1.5 * w) * f64::from(u8::from(r33 > 0.0)),
+        torque_nm: level.torque_nm,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn descent_thrust_steers_the_vertical_speed() {
+        let a = Airframe::default();
+        let w = a.mass_kg * GRAVITY_MPS2;
+        let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
+        // At rest: less than weight (start down); at −0.3 m/s: weight; faster: more.
+        assert!(descent_wrench(&s, &a, 0.3).thrust_n < w);
+        s.vel_mps.z = -0.3;
+        assert!((descent_wrench(&s, &a, 0.3).thrust_n - w).abs() < 1e-9);
+        s.vel_mps.z = -1.0;
+        assert!(descent_wrench(&s, &a, 0.3).thrust_n > w);
+        s.vel_mps.z = -100.0;
+        assert!((descent_wrench(&s, &a, 0.3).thrust_n - 1.5 * w).abs() < 1e-9);
+        s.vel_mps.z = f64::NAN;
+        assert!(descent_wrench(&s, &a, 0.3).thrust_n.is_finite());
+    }
 
     #[test]
     fn rights_a_tilted_vehicle() {

@@ -31,6 +31,8 @@ pub struct DriverCommand {
     /// The mode the vehicle reports (HEARTBEAT custom_mode).
     pub mode: autopilot::modes::FlightMode,
     pub done: bool,
+    /// Fly the blind descent (motion capture lost) instead of the set-point.
+    pub descend_blind: bool,
 }
 
 /// Where set-points come from: a mission file, or (serve mode) the commander
@@ -180,7 +182,11 @@ pub fn run(
             _ => setup.nominal_dt_s,
         };
         prev_t_us = Some(t_us);
-        let out = pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s);
+        let out = if cmd.armed && cmd.descend_blind {
+            pilot.control_blind_descent(t_us, autopilot::commander::BLIND_DESCENT_MPS)
+        } else {
+            pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
+        };
         let f_max = setup.rotor_max_n;
         let act = ActuatorMsg {
             time_us: t_us,

@@ -60,6 +60,7 @@ impl Driver for ServeDriver {
             est,
         };
         self.gcs.handle_incoming(&mut v);
+        self.commander.set_health(healthy, self.battery.remaining());
         let out = self.commander.update(t_us, est);
         DriverCommand {
             setpoint: out.setpoint,
@@ -68,6 +69,7 @@ impl Driver for ServeDriver {
             phase: out.phase_code,
             mode: out.mode,
             done: false,
+            descend_blind: out.descend_blind,
         }
     }
 
@@ -77,7 +79,9 @@ impl Driver for ServeDriver {
             .map_or(0.0, |p| t_us.saturating_sub(p) as f64 * 1e-6);
         self.last_t_us = Some(t_us);
         let forces = if cmd.armed { out.rotor_cmd_n } else { [0.0; 4] };
-        self.battery.step(dt_s, &forces);
+        // SIM_BAT_DRAIN: the simulated pack drains that many times faster.
+        let drain = self.params.extra().battery_drain_mult;
+        self.battery.step(dt_s * drain, &forces);
         let cout = self.commander.last_output();
         let events = self.commander.take_events();
         let mission = self.commander.mission();

@@ -88,6 +88,7 @@ impl Driver for MissionDriver {
                 _ => FlightMode::Mission,
             },
             done: c.done || timed_out,
+            descend_blind: false,
         }
     }
 

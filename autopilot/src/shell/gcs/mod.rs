@@ -196,6 +196,9 @@ impl Gcs {
             }
         };
         match msg {
+            MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
+                v.commander.gcs_heartbeat(v.t_us);
+            }
             MavMessage::COMMAND_LONG(c) => {
                 let cmd = commands::CommandIn::from_long(c);
                 if self.for_us(cmd.target_system, cmd.target_component) {
