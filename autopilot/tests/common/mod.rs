@@ -90,7 +90,10 @@ impl Gcs {
             .args(["--gcs", &format!("udpout:127.0.0.1:{port}")])
             .args(["--tcp", &tcp_port.to_string()])
             .args(["--log-root", &logs.display().to_string()])
-            .args(["--param-file", &logs.join("params.txt").display().to_string()])
+            .args([
+                "--param-file",
+                &logs.join("params.txt").display().to_string(),
+            ])
             .args(&opts.extra)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -106,8 +109,10 @@ impl Gcs {
             rx: Vec::new(),
             system_id: 1 + opts.instance as u8,
         };
-        g.wait_for(Duration::from_secs(20), |m| matches!(m, MavMessage::HEARTBEAT(_)))
-            .expect("first heartbeat");
+        g.wait_for(Duration::from_secs(20), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        })
+        .expect("first heartbeat");
         g
     }
 
@@ -208,9 +213,10 @@ impl Gcs {
     }
 
     pub fn ack_for(&mut self, cmd: MavCmd, timeout: Duration) -> Option<MavResult> {
-        match self.wait_for(timeout, |m| {
-            matches!(m, MavMessage::COMMAND_ACK(a) if a.command == cmd)
-        }) {
+        match self.wait_for(
+            timeout,
+            |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == cmd),
+        ) {
             Some(MavMessage::COMMAND_ACK(a)) => Some(a.result),
             _ => None,
         }
@@ -248,22 +254,27 @@ impl Gcs {
     }
 
     pub fn heartbeat(&mut self) -> Option<HEARTBEAT_DATA> {
-        match self.wait_for(Duration::from_secs(3), |m| matches!(m, MavMessage::HEARTBEAT(_))) {
+        match self.wait_for(Duration::from_secs(3), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        }) {
             Some(MavMessage::HEARTBEAT(h)) => Some(h),
             _ => None,
         }
     }
 
     pub fn armed(&mut self) -> Option<bool> {
-        self.heartbeat()
-            .map(|h| h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+        self.heartbeat().map(|h| {
+            h.base_mode
+                .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+        })
     }
 
     /// Waits until EXTENDED_SYS_STATE says `state`.
     pub fn wait_landed_state(&mut self, state: MavLandedState, timeout: Duration) -> bool {
-        self.wait_for(timeout, |m| {
-            matches!(m, MavMessage::EXTENDED_SYS_STATE(e) if e.landed_state == state)
-        })
+        self.wait_for(
+            timeout,
+            |m| matches!(m, MavMessage::EXTENDED_SYS_STATE(e) if e.landed_state == state),
+        )
         .is_some()
     }
 
@@ -327,4 +338,335 @@ pub fn id_of<M: MessageData>() -> f32 {
 /// Message name (for assertion messages).
 pub fn name(m: &MavMessage) -> &'static str {
     m.message_name()
+}
+
+// Helpers for gcs_commands.rs, gcs_params.rs and gcs_telemetry.rs.
+
+/// The PX4 custom modes (main << 16 | sub << 24) the vehicle reports.
+pub mod px4_mode {
+    pub const POSCTL: u32 = 3 << 16;
+    pub const OFFBOARD: u32 = 6 << 16;
+    pub const TAKEOFF: u32 = (4 << 16) | (2 << 24);
+    pub const LOITER: u32 = (4 << 16) | (3 << 24);
+    pub const MISSION: u32 = (4 << 16) | (4 << 24);
+    pub const RTL: u32 = (4 << 16) | (5 << 24);
+    pub const LAND: u32 = (4 << 16) | (6 << 24);
+}
+
+impl Gcs {
+    /// As [`Gcs::start`], but with the log root (and `params.txt` in it) at
+    /// `logs`, which is kept as it is: a second vehicle started on the same
+    /// folder reads the parameter file the first one saved.
+    pub fn start_in(logs: PathBuf, opts: VehicleOpts) -> Gcs {
+        std::fs::create_dir_all(&logs).expect("log root");
+        let sock = UdpSocket::bind("127.0.0.1:0").expect("udp");
+        sock.set_read_timeout(Some(Duration::from_millis(20)))
+            .expect("timeout");
+        let port = sock.local_addr().expect("addr").port();
+        let tcp_port = free_tcp_port();
+        let child = Command::new(autopilot_bin())
+            .args(["sitl", "--speed", opts.speed, "--seed", "7"])
+            .args(["--instance", &opts.instance.to_string()])
+            .args(["--gcs", &format!("udpout:127.0.0.1:{port}")])
+            .args(["--tcp", &tcp_port.to_string()])
+            .args(["--log-root", &logs.display().to_string()])
+            .args([
+                "--param-file",
+                &logs.join("params.txt").display().to_string(),
+            ])
+            .args(&opts.extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("autopilot starts");
+        let mut g = Gcs {
+            child: Some(child),
+            sock,
+            vehicle: None,
+            logs,
+            tcp_port,
+            seq: 0,
+            rx: Vec::new(),
+            system_id: 1 + opts.instance as u8,
+        };
+        g.wait_for(Duration::from_secs(20), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        })
+        .expect("first heartbeat");
+        g
+    }
+
+    /// Sends a COMMAND_LONG without waiting for its ACK.
+    pub fn send_command(
+        &mut self,
+        cmd: MavCmd,
+        p: [f32; 7],
+        target_system: u8,
+        target_component: u8,
+        confirmation: u8,
+    ) {
+        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command: cmd,
+            target_system,
+            target_component,
+            confirmation,
+        }));
+    }
+
+    /// Sends COMMAND_INT to us and returns the ACK's result (None: none in 3 s).
+    pub fn command_int(
+        &mut self,
+        cmd: MavCmd,
+        frame: MavFrame,
+        p: [f32; 4],
+        x: i32,
+        y: i32,
+        z: f32,
+    ) -> Option<MavResult> {
+        self.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            x,
+            y,
+            z,
+            command: cmd,
+            target_system: self.system_id,
+            target_component: 1,
+            frame,
+            current: 0,
+            autocontinue: 0,
+        }));
+        self.ack_for(cmd, Duration::from_secs(3))
+    }
+
+    /// Waits until SYS_STATUS reports the position estimate healthy (the
+    /// PREARM_CHECK health bit): arming needs it.
+    pub fn wait_healthy(&mut self, timeout: Duration) -> bool {
+        self.wait_for(timeout, |m| {
+            matches!(m, MavMessage::SYS_STATUS(s) if s
+                .onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK))
+        })
+        .is_some()
+    }
+
+    /// Waits for a HEARTBEAT with this custom mode (and arming state, if given).
+    pub fn wait_mode(&mut self, custom_mode: u32, armed: Option<bool>, timeout: Duration) -> bool {
+        self.wait_for(timeout, |m| match m {
+            MavMessage::HEARTBEAT(h) => {
+                let a = h
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                h.custom_mode == custom_mode && armed.is_none_or(|want| want == a)
+            }
+            _ => false,
+        })
+        .is_some()
+    }
+
+    /// Waits for a HEARTBEAT saying disarmed (or armed).
+    pub fn wait_armed(&mut self, armed: bool, timeout: Duration) -> bool {
+        self.wait_for(timeout, |m| {
+            matches!(m, MavMessage::HEARTBEAT(h)
+                if h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED) == armed)
+        })
+        .is_some()
+    }
+
+    /// The next message of one kind, picked by `f` (None: none in `timeout`).
+    pub fn next<T>(
+        &mut self,
+        timeout: Duration,
+        mut f: impl FnMut(&MavMessage) -> Option<T>,
+    ) -> Option<T> {
+        let mut out = None;
+        self.wait_for(timeout, |m| {
+            out = f(m);
+            out.is_some()
+        });
+        out
+    }
+
+    /// The LOCAL_POSITION_NED messages received over `dt`.
+    pub fn positions_for(&mut self, dt: Duration) -> Vec<LOCAL_POSITION_NED_DATA> {
+        self.pump(dt)
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::LOCAL_POSITION_NED(p) => Some(p),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Waits until LOCAL_POSITION_NED's z has been within `tol` of `z` for
+    /// `hold_ms` of simulation time (by its time_boot_ms); returns the
+    /// samples of that stretch.
+    pub fn wait_settled_z(
+        &mut self,
+        z: f32,
+        tol: f32,
+        hold_ms: u32,
+        timeout: Duration,
+    ) -> Option<Vec<LOCAL_POSITION_NED_DATA>> {
+        let mut run: Vec<LOCAL_POSITION_NED_DATA> = Vec::new();
+        let mut done = false;
+        self.wait_for(timeout, |m| {
+            if let MavMessage::LOCAL_POSITION_NED(p) = m {
+                if (p.z - z).abs() <= tol {
+                    run.push(p.clone());
+                    done = p.time_boot_ms.saturating_sub(run[0].time_boot_ms) >= hold_ms;
+                } else {
+                    run.clear();
+                }
+            }
+            done
+        });
+        done.then_some(run)
+    }
+
+    /// STATUSTEXTs received so far that contain `s`.
+    pub fn texts_containing(&self, s: &str) -> Vec<String> {
+        self.texts().into_iter().filter(|t| t.contains(s)).collect()
+    }
+
+    /// Waits for a new STATUSTEXT containing `needle` (those already received
+    /// do not count).
+    pub fn wait_text(&mut self, needle: &str, timeout: Duration) -> Option<String> {
+        self.next(timeout, |m| match m {
+            MavMessage::STATUSTEXT(t) => {
+                let t = t.text.to_str().unwrap_or("").to_string();
+                t.contains(needle).then_some(t)
+            }
+            _ => None,
+        })
+    }
+
+    /// The first STATUSTEXT containing `s`, among those already received or,
+    /// failing that, the next ones.
+    pub fn text_or_wait(&mut self, s: &str, timeout: Duration) -> Option<String> {
+        if let Some(t) = self.texts_containing(s).into_iter().next() {
+            return Some(t);
+        }
+        self.next(timeout, |m| match m {
+            MavMessage::STATUSTEXT(t) => {
+                let t = t.text.to_str().unwrap_or("").to_string();
+                t.contains(s).then_some(t)
+            }
+            _ => None,
+        })
+    }
+
+    /// REQUEST_MESSAGE HOME_POSITION and its answer.
+    pub fn home_position(&mut self) -> Option<HOME_POSITION_DATA> {
+        let r = self.command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [HOME_POSITION_DATA::ID as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            r,
+            Some(MavResult::MAV_RESULT_ACCEPTED),
+            "REQUEST_MESSAGE HOME_POSITION"
+        );
+        self.next(Duration::from_secs(2), |m| match m {
+            MavMessage::HOME_POSITION(h) => Some(h.clone()),
+            _ => None,
+        })
+    }
+
+    /// PARAM_SET with the float field `raw` sent as type `ty`; returns the
+    /// PARAM_VALUE that answers it (None: none in 2 s).
+    pub fn param_set(
+        &mut self,
+        name: &str,
+        raw: f32,
+        ty: MavParamType,
+    ) -> Option<PARAM_VALUE_DATA> {
+        self.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: raw,
+            target_system: self.system_id,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: ty,
+        }));
+        self.param_value_named(name, Duration::from_secs(2))
+    }
+
+    /// PARAM_REQUEST_READ by name.
+    pub fn param_read(&mut self, name: &str) -> Option<PARAM_VALUE_DATA> {
+        self.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: self.system_id,
+            target_component: 1,
+            param_id: name.into(),
+        }));
+        self.param_value_named(name, Duration::from_secs(2))
+    }
+
+    /// PARAM_REQUEST_READ by index (the id sent is garbage: it must be ignored).
+    pub fn param_read_index(&mut self, index: i16) -> Option<PARAM_VALUE_DATA> {
+        self.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: index,
+            target_system: self.system_id,
+            target_component: 1,
+            param_id: "garbage".into(),
+        }));
+        self.next(Duration::from_secs(2), |m| match m {
+            MavMessage::PARAM_VALUE(v) if v.param_index as i16 == index => Some(v.clone()),
+            _ => None,
+        })
+    }
+
+    fn param_value_named(&mut self, name: &str, timeout: Duration) -> Option<PARAM_VALUE_DATA> {
+        self.next(timeout, |m| match m {
+            MavMessage::PARAM_VALUE(v) if param_name(v) == name => Some(v.clone()),
+            _ => None,
+        })
+    }
+}
+
+/// A PARAM_VALUE's name (up to the first NUL; all 16 bytes if there is none).
+pub fn param_name(v: &PARAM_VALUE_DATA) -> String {
+    let b: Vec<u8> = v.param_id.iter().copied().take_while(|&c| c != 0).collect();
+    String::from_utf8_lossy(&b).into_owned()
+}
+
+/// An INT32 parameter's value sent bytewise (PX4): its bytes in the float.
+pub fn int_bits(v: i32) -> f32 {
+    f32::from_bits(v as u32)
+}
+
+/// One row of the table in docs/parameters.md.
+#[derive(Debug, Clone)]
+pub struct DocParam {
+    pub index: usize,
+    pub name: String,
+    /// "REAL32" or "INT32".
+    pub ty: String,
+    pub default: f64,
+}
+
+/// The parameter table of docs/parameters.md, row by row.
+pub fn documented_params() -> Vec<DocParam> {
+    let text =
+        std::fs::read_to_string(repo().join("docs/parameters.md")).expect("docs/parameters.md");
+    text.lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            Some(DocParam {
+                index: cells.get(1)?.parse().ok()?,
+                name: cells.get(2)?.trim_matches('`').to_string(),
+                ty: cells.get(3)?.to_string(),
+                default: cells.get(5)?.parse().ok()?,
+            })
+        })
+        .collect()
 }
