@@ -223,21 +223,7 @@ impl Plan {
             ));
         }
 
-        let l = &self.land;
-        non_negative("plan.land.prediction_s", l.prediction_s)?;
-        positive("plan.land.step_m", l.step_m)?;
-        positive("plan.land.step_interval_s", l.step_interval_s)?;
-        non_negative("plan.land.final_height_m", l.final_height_m)?;
-        non_negative("plan.land.motors_off_height_m", l.motors_off_height_m)?;
-        if l.motors_off_height_m <= l.final_height_m {
-            // Otherwise a vehicle resting at the final set-point would never
-            // satisfy z < motors_off_height_m and only `landed` could end it.
-            return Err(PlanError::new(
-                "plan.land.motors_off_height_m",
-                "must be > plan.land.final_height_m",
-                l.motors_off_height_m,
-            ));
-        }
+        crate::sequence::validate_land("plan.land", &self.land)?;
         Ok(())
     }
 }

@@ -786,12 +786,16 @@ fn validate_track(key: &str, track: &TrackSpec) -> Result<(), PlanError> {
     Ok(())
 }
 
-fn validate_land(key: &str, l: &LandSpec) -> Result<(), PlanError> {
+/// The landing's rules (shared with [`crate::Plan::validate`]). The heights
+/// may lie below the floor: a last set-point under it presses the vehicle
+/// onto the floor so the land detector, not the height cut-off, ends the
+/// descent (what `autopilot`'s modes do).
+pub(crate) fn validate_land(key: &str, l: &LandSpec) -> Result<(), PlanError> {
     non_negative(&format!("{key}.prediction_s"), l.prediction_s)?;
     positive(&format!("{key}.step_m"), l.step_m)?;
     positive(&format!("{key}.step_interval_s"), l.step_interval_s)?;
-    non_negative(&format!("{key}.final_height_m"), l.final_height_m)?;
-    non_negative(&format!("{key}.motors_off_height_m"), l.motors_off_height_m)?;
+    finite(&format!("{key}.final_height_m"), l.final_height_m)?;
+    finite(&format!("{key}.motors_off_height_m"), l.motors_off_height_m)?;
     if l.motors_off_height_m <= l.final_height_m {
         // Otherwise a vehicle resting at the final set-point would never
         // satisfy z < motors_off_height_m and only `landed` could end it.

@@ -86,6 +86,10 @@ impl GcsLossAction {
     }
 }
 
+/// How far below the floor a mode's landing puts its last set-point, m
+/// (see `Commander::land_spec`).
+pub const LAND_BELOW_FLOOR_M: f64 = 0.1;
+
 /// The blind descent after a motion-capture loss: the estimate's vertical
 /// velocity (accelerometer-integrated) is steered to this, m/s. Choice: 0.3
 /// m/s, well under the 0.5 m/s touchdown limit with margin for the estimate's
@@ -625,6 +629,14 @@ impl Commander {
         }
         self.armed = true;
         self.armed_on_ground_since_us = Some(t_us);
+        // Home is where the vehicle is armed on the floor (PX4 sets it so):
+        // the floor height for the land detector and the return point.
+        if self.landed() {
+            if let Some(o) = self.last_obs {
+                self.home_m = o.pos_m;
+                self.detector = LandDetector::new(o.pos_m.z);
+            }
+        }
         self.events.push(text(Severity::Info, "Armed by command"));
         let here = self.here();
         self.hold = FlatOutput::hold(here, self.last_yaw_rad);
@@ -671,6 +683,23 @@ impl Commander {
             )));
         }
         Ok(())
+    }
+
+    /// The Appendix B landing as modes fly it: the stepwise descent ends 10 cm
+    /// *below* the floor, so the last step presses the vehicle onto it, and the
+    /// motors stop when the land detector sees it resting there. Why: with the
+    /// last set-point on the floor itself, the detector (within 3 cm, still)
+    /// can fire while the vehicle hovers a couple of centimetres up with its
+    /// integrators held, and the motors cut in the air (a 2.4 cm drop measured
+    /// 0.55 m/s at touchdown in SITL). The height cut-off is kept below the
+    /// floor, so it never fires first.
+    fn land_spec(&self) -> LandSpec {
+        let floor = self.detector.ground_z_m();
+        LandSpec {
+            final_height_m: floor - LAND_BELOW_FLOOR_M,
+            motors_off_height_m: floor - 0.5 * LAND_BELOW_FLOOR_M,
+            ..LandSpec::default()
+        }
     }
 
     fn transfer(&self) -> TransferSpec {
@@ -853,7 +882,7 @@ impl Commander {
             FlightMode::Land => {
                 if self.armed && !self.landed() {
                     let leg = Leg::Land {
-                        spec: LandSpec::default(),
+                        spec: self.land_spec(),
                         point_xy_m: None,
                         transfer: self.transfer(),
                     };
@@ -868,7 +897,7 @@ impl Commander {
             FlightMode::Rtl => {
                 if self.armed && !self.landed() {
                     let leg = Leg::Land {
-                        spec: LandSpec::default(),
+                        spec: self.land_spec(),
                         point_xy_m: Some([self.home_m.x, self.home_m.y]),
                         transfer: self.transfer(),
                     };

@@ -147,9 +147,12 @@ impl Gcs {
     }
 
     /// Appends a line to `events.log` (sim time first).
+    /// Each line is flushed at once: events are rare, and a crash must not lose
+    /// the reason it happened.
     pub fn log_event(&mut self, t_us: u64, text: &str) {
         if let Some(f) = self.events.as_mut() {
             let _ = writeln!(f, "{:.3} {text}", t_us as f64 * 1e-6);
+            let _ = f.flush();
         }
     }
 
@@ -481,7 +484,8 @@ impl Gcs {
                         .schedules
                         .get(&m.peer)
                         .and_then(|s| s.interval_us(id))
-                        .map_or(-1, |u| if u == 0 { -1 } else { u as i32 });
+                        // MESSAGE_INTERVAL: 0 = not available, −1 = disabled.
+                        .map_or(0, |u| if u == 0 { -1 } else { u as i32 });
                     self.replies.push(Reply {
                         peer: m.peer,
                         msg: MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
@@ -629,7 +633,7 @@ impl Gcs {
         }
     }
 
-    /// Flushes the logs (at exit, and they are line-buffered otherwise).
+    /// Flushes the logs (at exit; `events.log` is flushed per line anyway).
     pub fn flush(&mut self) {
         if let Some(f) = self.events.as_mut() {
             let _ = f.flush();
