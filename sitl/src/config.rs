@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::actual_model::ActualModel;
 use crate::actuator::ActuatorConfig;
 use crate::disturbance::DisturbanceConfig;
+use crate::faults::FaultConfig;
 use crate::ground::GroundConfig;
 use crate::sensors::SensorConfig;
 
@@ -146,6 +147,9 @@ pub struct SimConfig {
     pub disturbance: DisturbanceConfig,
     /// Motion capture and IMU.
     pub sensors: SensorConfig,
+    /// Fault injection for failsafe tests (`[sim.faults]`): mocap dropout,
+    /// latency and loss, truth loss, a weakened rotor. Default: all off.
+    pub faults: FaultConfig,
 }
 
 /// Name the brief and the closed-loop runner use for the same tree.
@@ -161,6 +165,7 @@ impl Default for SimConfig {
             ground: GroundConfig::default(),
             disturbance: DisturbanceConfig::default(),
             sensors: SensorConfig::default(),
+            faults: FaultConfig::default(),
         }
     }
 }
@@ -168,7 +173,7 @@ impl Default for SimConfig {
 impl SimConfig {
     /// Exactly (5)-(6) with the nominal airframe: no tilt, no CoM offset, true
     /// mass and inertia = nominal, force = commanded force (lead and lag off,
-    /// clamped to [0, f_max]), no wind, exact sensors. The floor stays on.
+    /// clamped to [0, f_max]), no wind, exact sensors, no faults. The floor stays on.
     pub fn ideal() -> Self {
         let vehicle = qball::Airframe::default();
         let sensors = SensorConfig {
@@ -183,6 +188,7 @@ impl SimConfig {
             ground: GroundConfig::default(),
             disturbance: DisturbanceConfig::default(),
             sensors,
+            faults: FaultConfig::default(),
         }
     }
 
@@ -218,6 +224,7 @@ impl SimConfig {
         self.actuator.validate("actuator")?;
         self.disturbance.validate("disturbance")?;
         self.sensors.validate("sensors", dt_us)?;
+        self.faults.validate("faults", dt_us)?;
         Ok(())
     }
 }

@@ -12,6 +12,8 @@
 //! * [`ground`]: the floor at z = 0;
 //! * [`disturbance`]: constant wind and Gauss-Markov gusts;
 //! * [`sensors`]: motion capture (Table 3, section V) and IMU;
+//! * [`faults`]: fault injection for failsafe tests (mocap dropout, latency and
+//!   loss, truth loss, a weakened rotor), all off by default;
 //! * [`plant`]: the [`Plant`] facade the closed-loop runner uses;
 //! * [`stepper`]: plant + sensors in IMU-period lockstep steps (the HIL link's unit);
 //! * [`link_config`]: the `[link]` table (where the simulator listens).
@@ -22,6 +24,7 @@ pub mod actual_model;
 pub mod actuator;
 pub mod config;
 pub mod disturbance;
+pub mod faults;
 pub mod ground;
 pub mod link_config;
 pub mod plant;
@@ -33,6 +36,7 @@ pub use actual_model::{ActualModel, BodyWrench, RotorGeometry};
 pub use actuator::{ActuatorConfig, ActuatorState, Actuators};
 pub use config::{ConfigError, PlantConfig, SimConfig};
 pub use disturbance::{Disturbance, DisturbanceConfig};
+pub use faults::{FaultConfig, MocapChannel, MocapFaultStats, WeakRotor};
 pub use ground::{GroundConfig, GroundContact};
 pub use link_config::LinkConfig;
 pub use plant::Plant;

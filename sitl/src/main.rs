@@ -33,6 +33,12 @@
 //! actuator time_usec other than the sim time is counted as a lockstep mismatch
 //! (warned once) and applied. A HEARTBEAT with MAV_STATE_POWEROFF ends the flight.
 //!
+//! Fault injection (`[sim.faults]`, docs/model.md "Fault injection"): mocap
+//! dropout, latency and loss and truth loss remove or delay ODOMETRY and
+//! HIL_STATE_QUATERNION messages (a delayed ODOMETRY keeps its measurement
+//! time_usec); HIL_SENSOR is never dropped, it is the lockstep clock. A weak rotor
+//! acts in the plant. The active faults are printed at start, their counts at exit.
+//!
 //! Exit codes: 0 POWEROFF heartbeat; 1 I/O error (bind, socket, log); 2 bad
 //! command line or configuration; 3 link closed without POWEROFF; 4 parent gone
 //! (`--parent-pid`); 130 SIGINT; 143 SIGTERM. Every exit after listening flushes

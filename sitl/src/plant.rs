@@ -5,6 +5,11 @@
 //! floor and net upward force ≤ weight, evaluated at the start of the step); RK4 of
 //! the joint state (body + 8 actuator states) with the rotor command held (ZOH);
 //! re-orthonormalise R; apply the floor; advance the clock. Allocation-free.
+//!
+//! A weakened rotor (`faults.weak_rotor`) scales that rotor's force, as seen by
+//! the body, the floor test, the accelerometer and `rotor_forces_n`, for every
+//! step that starts at or after its onset; the actuator states themselves (the
+//! motor electronics and the rotor lag) are not touched.
 
 use qball::so3::orthonormalize;
 use qball::{Vec3, GRAVITY_MPS2};
@@ -13,6 +18,7 @@ use crate::actual_model::RotorGeometry;
 use crate::actuator::{sanitize, ActuatorState, Actuators};
 use crate::config::{ConfigError, SimConfig};
 use crate::disturbance::Disturbance;
+use crate::faults::RotorFault;
 use crate::ground::GroundContact;
 use crate::rigid_body::{self, MassProperties, OdeState, RigidBodyDerivative, RigidBodyState};
 
@@ -50,6 +56,7 @@ pub struct Plant {
     actuators: Actuators,
     ground_enabled: bool,
     disturbance: Disturbance,
+    weak_rotor: Option<RotorFault>,
     state: RigidBodyState,
     act: ActuatorState,
     last_cmd_n: [f64; 4],
@@ -72,6 +79,7 @@ impl Plant {
             actuators: Actuators::new(&cfg.actuator, cfg.vehicle.rotor_max_n),
             ground_enabled: cfg.ground.enabled,
             disturbance: Disturbance::new(&cfg.disturbance, dt_s, seed),
+            weak_rotor: cfg.faults.rotor_fault(),
             state: RigidBodyState::default(),
             act: ActuatorState::default(),
             last_cmd_n: [0.0; 4],
@@ -120,6 +128,7 @@ impl Plant {
         let t_wind = self.disturbance.torque_body_nm();
 
         let held = self.ground_enabled && self.floor_holds(&self.act, &u);
+        let weak = self.active_rotor_fault();
         let (mass, geometry, actuators) = (&self.mass, &self.geometry, &self.actuators);
         let start = JointState {
             body: self.state,
@@ -130,7 +139,7 @@ impl Plant {
             let body = if held {
                 RigidBodyDerivative::zero()
             } else {
-                let w = geometry.wrench(&actuators.forces_n(&x.act, &u));
+                let w = geometry.wrench(&weakened(actuators.forces_n(&x.act, &u), weak));
                 let f = x.body.rot * w.force_n + f_wind;
                 let t = w.torque_nm + t_wind;
                 rigid_body::derivative(mass, &x.body, &f, &t)
@@ -162,7 +171,7 @@ impl Plant {
         if !self.contact.on_ground {
             return false;
         }
-        let w = self.geometry.wrench(&self.actuators.forces_n(act, u));
+        let w = self.geometry.wrench(&self.forces_n(act, u));
         let up = (self.state.rot * w.force_n).z + self.disturbance.force_world_n().z;
         self.contact.holds(up, self.mass.mass_kg * GRAVITY_MPS2)
     }
@@ -182,9 +191,28 @@ impl Plant {
         &self.state
     }
 
-    /// Rotor forces f_i now, N (each in [0, f_max]).
+    /// The weak rotor, if its onset has passed at the current time.
+    #[inline]
+    fn active_rotor_fault(&self) -> Option<RotorFault> {
+        self.weak_rotor.filter(|w| self.time_us >= w.start_us)
+    }
+
+    /// The rotor forces of actuator state `act` under `u` at the current time,
+    /// the weak rotor's scaled.
+    #[inline]
+    fn forces_n(&self, act: &ActuatorState, u: &[f64; 4]) -> [f64; 4] {
+        weakened(self.actuators.forces_n(act, u), self.active_rotor_fault())
+    }
+
+    /// Rotor forces f_i now, N (each in [0, f_max]; a weakened rotor's after its
+    /// factor).
     pub fn rotor_forces_n(&self) -> [f64; 4] {
-        self.actuators.forces_n(&self.act, &self.last_cmd_n)
+        self.forces_n(&self.act, &self.last_cmd_n)
+    }
+
+    /// True once the configured weak rotor (`faults.weak_rotor`) has set in.
+    pub fn rotor_fault_active(&self) -> bool {
+        self.active_rotor_fault().is_some()
     }
 
     /// Resting on the floor.
@@ -210,7 +238,7 @@ impl Plant {
         if self.ground_enabled && self.floor_holds(&self.act, u) {
             return Vec3::zeros();
         }
-        let w = self.geometry.wrench(&self.actuators.forces_n(&self.act, u));
+        let w = self.geometry.wrench(&self.forces_n(&self.act, u));
         let f = self.state.rot * w.force_n + self.disturbance.force_world_n();
         let mut a = f / self.mass.mass_kg;
         a.z -= GRAVITY_MPS2;
@@ -231,6 +259,15 @@ impl Plant {
     pub fn wind_force_n(&self) -> Vec3 {
         self.disturbance.force_world_n()
     }
+}
+
+/// `forces` with the weak rotor's scaled (unchanged without one).
+#[inline]
+fn weakened(mut forces: [f64; 4], weak: Option<RotorFault>) -> [f64; 4] {
+    if let Some(w) = weak {
+        forces[w.index] *= w.factor;
+    }
+    forces
 }
 
 #[cfg(test)]

@@ -4,10 +4,16 @@
 //!
 //! Pure like the rest of the library: no I/O, no clock. The `sitl` process wraps
 //! it in the MAVLink lockstep protocol; a test can drive it directly.
+//!
+//! The link faults of `[sim.faults]` act here: the mocap samples pass through a
+//! [`MocapChannel`] (loss, latency, dropout) at every physics instant, and each
+//! step draws whether its truth message is lost (`truth_delivered`). The IMU
+//! sample is never lost (see [`crate::faults`]).
 
 use qball::{Vec3, GRAVITY_MPS2};
 
 use crate::config::{ConfigError, SimConfig};
+use crate::faults::{FaultConfig, Loss, MocapChannel, MocapFaultStats, TRUTH_LOSS_STREAM};
 use crate::plant::Plant;
 use crate::rigid_body::RigidBodyState;
 use crate::sensors::{ImuSample, MocapSample, Sensors};
@@ -24,10 +30,15 @@ pub struct StepOutput {
     pub time_us: u64,
     /// The IMU sample that ended the step.
     pub imu: ImuSample,
-    /// The latest motion-capture sample that fell due during the step, if any.
+    /// The latest motion-capture sample delivered during the step, if any, after
+    /// the mocap faults (loss, latency, dropout); its `time_us` is the measurement
+    /// time, earlier than `time_us` when there is latency.
     pub mocap: Option<MocapSample>,
     /// True body state at `time_us` (world z-up, body z along thrust).
     pub truth: RigidBodyState,
+    /// False when the link loses this step's truth message
+    /// (`faults.truth_loss_prob`); `truth` itself is always the true state.
+    pub truth_delivered: bool,
     /// True specific force R^T (a + g e3), body frame, m/s² (no noise).
     pub accel_mps2: Vec3,
     /// True rotor forces f_i, N.
@@ -41,6 +52,10 @@ pub struct StepOutput {
 pub struct Stepper {
     plant: Plant,
     sensors: Sensors,
+    faults: FaultConfig,
+    mocap_channel: MocapChannel,
+    truth_loss: Loss,
+    truth_lost: u64,
     imu_period_us: u64,
     /// The last IMU sample handed out (returned again if `start` is called twice
     /// at the same instant, where the sensors have nothing new).
@@ -50,14 +65,20 @@ pub struct Stepper {
 impl Stepper {
     /// Validates `cfg`; vehicle at rest on the floor at the origin, t = 0.
     /// Same seed derivation as the in-process runner: plant gets `seed`, sensors
-    /// get `seed ^ 0x5eed_5e45_0000_0001`.
+    /// get `seed ^ 0x5eed_5e45_0000_0001`; the fault losses use streams 3 and 4
+    /// of the sensors' seed (the noise uses 1 and 2).
     pub fn new(cfg: &SimConfig, seed: u64) -> Result<Stepper, ConfigError> {
         let plant = Plant::new(cfg, seed)?;
-        let sensors = Sensors::new(&cfg.sensors, plant.physics_dt_us(), seed ^ SENSOR_SEED_XOR)?;
+        let sensor_seed = seed ^ SENSOR_SEED_XOR;
+        let sensors = Sensors::new(&cfg.sensors, plant.physics_dt_us(), sensor_seed)?;
         let imu_period_us = sensors.imu_period_us();
         Ok(Stepper {
             plant,
             sensors,
+            faults: cfg.faults,
+            mocap_channel: MocapChannel::new(&cfg.faults, sensor_seed),
+            truth_loss: Loss::new(cfg.faults.truth_loss_prob, sensor_seed, TRUTH_LOSS_STREAM),
+            truth_lost: 0,
             imu_period_us,
             last_imu: None,
         })
@@ -79,6 +100,7 @@ impl Stepper {
     /// since it is due at every multiple of its period, the mocap.
     pub fn start(&mut self) -> StepOutput {
         let frame = self.sensors.sample(&self.plant);
+        let mocap = self.mocap_channel.pass(self.plant.time_us(), frame.mocap);
         let imu = match (frame.imu, self.last_imu) {
             (Some(i), _) => i,
             (None, Some(prev)) => prev,
@@ -90,19 +112,19 @@ impl Stepper {
                 accel_mps2: self.specific_force(),
             },
         };
-        self.output(imu, frame.mocap)
+        self.output(imu, mocap)
     }
 
     /// Physics steps with `rotor_cmd_n` (N) held until the next IMU sample falls
-    /// due (one IMU period); returns that sample and the latest mocap sample that
-    /// fell due in the interval. Non-finite commands are treated as 0 by the plant.
+    /// due (one IMU period); returns that sample and the latest mocap sample
+    /// delivered in the interval. Non-finite commands are treated as 0 by the plant.
     pub fn advance(&mut self, rotor_cmd_n: &[f64; 4]) -> StepOutput {
         let mut mocap = None;
         loop {
             self.plant.step(rotor_cmd_n);
             let frame = self.sensors.sample(&self.plant);
-            if frame.mocap.is_some() {
-                mocap = frame.mocap;
+            if let Some(m) = self.mocap_channel.pass(self.plant.time_us(), frame.mocap) {
+                mocap = Some(m);
             }
             if let Some(imu) = frame.imu {
                 return self.output(imu, mocap);
@@ -125,6 +147,21 @@ impl Stepper {
         &self.plant
     }
 
+    /// The configured faults (`[sim.faults]`).
+    pub fn faults(&self) -> &FaultConfig {
+        &self.faults
+    }
+
+    /// What the mocap faults did so far (lost, dropped out, delivered).
+    pub fn mocap_fault_stats(&self) -> MocapFaultStats {
+        self.mocap_channel.stats()
+    }
+
+    /// Truth messages lost so far (`faults.truth_loss_prob`).
+    pub fn truth_lost(&self) -> u64 {
+        self.truth_lost
+    }
+
     fn specific_force(&self) -> Vec3 {
         let mut a = self.plant.accel_mps2();
         a.z += GRAVITY_MPS2;
@@ -133,11 +170,16 @@ impl Stepper {
 
     fn output(&mut self, imu: ImuSample, mocap: Option<MocapSample>) -> StepOutput {
         self.last_imu = Some(imu);
+        let truth_delivered = !self.truth_loss.lost();
+        if !truth_delivered {
+            self.truth_lost += 1;
+        }
         StepOutput {
             time_us: self.plant.time_us(),
             imu,
             mocap,
             truth: *self.plant.state(),
+            truth_delivered,
             accel_mps2: self.specific_force(),
             rotor_forces_n: self.plant.rotor_forces_n(),
             on_ground: self.plant.on_ground(),

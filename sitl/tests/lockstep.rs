@@ -417,3 +417,113 @@ fn other_messages_are_ignored_and_a_bad_actuator_message_still_steps() {
     let err = sitl.stderr();
     assert!(err.contains("1 undecodable, 1 ignored"), "{err}");
 }
+
+/// One step's messages in order, any of truth and mocap possibly missing (faults).
+fn recv_lossy_batch(link: &mut Link) -> (Option<TruthMsg>, Option<MocapMsg>, ImuMsg) {
+    let origin = GeoOrigin::default();
+    let (mut truth, mut mocap) = (None, None);
+    loop {
+        let (_, msg) = link.recv().expect("recv from sitl");
+        match decode(&msg, &origin).expect("decode") {
+            HilMsg::Truth(t) => {
+                assert!(truth.is_none() && mocap.is_none(), "truth comes first");
+                truth = Some(t);
+            }
+            HilMsg::Mocap(m) => {
+                assert!(mocap.is_none(), "one mocap per batch");
+                mocap = Some(m);
+            }
+            HilMsg::Imu(imu) => return (truth, mocap, imu),
+            other => panic!("unexpected message {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn faults_act_on_the_link_and_the_imu_always_closes_the_batch() {
+    // Dropout [50, 100) ms, 4 ms latency (2 steps), every truth message lost.
+    let cfg = scratch("faults.toml");
+    std::fs::write(
+        &cfg,
+        "[sim.faults]\nmocap_dropout_start_s = 0.05\nmocap_dropout_duration_s = 0.05\nmocap_latency_s = 0.004\ntruth_loss_prob = 1.0\n",
+    )
+    .unwrap();
+    let cfg_s = cfg.display().to_string();
+    let dir = scratch("fault-logs");
+    let dir_s = dir.display().to_string();
+    let (mut sitl, ep) = Sitl::spawn_unix(&["--config", &cfg_s, "--log-dir", &dir_s]);
+    let mut link = connect(&ep);
+    let mut stamps = Vec::new();
+    let (truth, mocap, imu) = recv_lossy_batch(&mut link);
+    assert_eq!(
+        (truth.is_none(), mocap.is_none(), imu.time_us),
+        (true, true, 0)
+    );
+    let mut t = 0;
+    for k in 1..=100u64 {
+        send_cmd(&mut link, t, 0.0, false);
+        let (truth, mocap, imu) = recv_lossy_batch(&mut link);
+        assert_eq!(imu.time_us, k * IMU_PERIOD_US, "the IMU sample every step");
+        assert!(truth.is_none(), "truth_loss_prob = 1");
+        if let Some(m) = mocap {
+            // Measurement stamp, delivered 2 steps later, never in the window.
+            assert_eq!(m.time_us + 2 * IMU_PERIOD_US, imu.time_us);
+            assert!(!(50_000..100_000).contains(&imu.time_us), "{}", imu.time_us);
+            stamps.push(m.time_us / 1000);
+        }
+        t = imu.time_us;
+    }
+    // Measured 0..=190 ms (200 ms is still in flight); 50..=90 ms fall due in the window.
+    assert_eq!(
+        stamps,
+        [0, 10, 20, 30, 40, 100, 110, 120, 130, 140, 150, 160, 170, 180, 190]
+    );
+    send_poweroff(&mut link);
+    assert_eq!(sitl.exit_code(Duration::from_secs(5)), 0);
+    let err = sitl.stderr();
+    assert!(
+        err.contains("sitl: fault injection: mocap dropout from 0.05 s for 0.05 s, mocap latency 0.004 s, truth loss 1"),
+        "{err}"
+    );
+    assert!(
+        err.contains("sitl: faults: mocap 15 delivered, 0 lost, 5 in dropout; truth 101 lost"),
+        "{err}"
+    );
+    // truth.csv still has every step: the loss is on the link only.
+    let text = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+    assert_eq!(text.lines().count(), 1 + 101);
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&cfg);
+}
+
+#[test]
+fn config_print_shows_the_fault_table_and_bad_values_exit_2() {
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args(["config", "--print"])
+        .output()
+        .expect("run sitl config --print");
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for line in [
+        "[sim.faults]",
+        "mocap_dropout_duration_s = inf",
+        "mocap_latency_s = 0.0",
+        "mocap_loss_prob = 0.0",
+        "truth_loss_prob = 0.0",
+        "# mocap_dropout_start_s = ",
+        "# weak_rotor = { index = 1, factor = 0.5, start_s = 0.0 }",
+    ] {
+        assert!(text.contains(line), "{line:?} missing:\n{text}");
+    }
+    let cfg = scratch("bad-faults.toml");
+    std::fs::write(&cfg, "[sim.faults.weak_rotor]\nindex = 1\nfactor = 2.0\n").unwrap();
+    let cfg_s = cfg.display().to_string();
+    let mut sitl = Sitl::spawn(&["config", "--config", &cfg_s]);
+    assert_eq!(sitl.exit_code(Duration::from_secs(5)), 2);
+    let err = sitl.stderr();
+    assert!(
+        err.contains("sim.faults.weak_rotor.factor: must be in [0, 1] (got 2)"),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&cfg);
+}

@@ -101,7 +101,7 @@ pub fn main() -> ExitCode {
     match cli.cmd {
         Some(Cmd::Config { print }) => {
             if print {
-                match toml::to_string_pretty(&cfg) {
+                match cfg.to_toml_pretty() {
                     Ok(t) => print!("{t}"),
                     Err(e) => {
                         eprintln!("sitl: error: cannot print configuration: {e}");

@@ -4,6 +4,9 @@
 //! Batch of a step (one flush): HIL_STATE_QUATERNION (truth), ODOMETRY (mocap,
 //! when a sample fell due) and HIL_SENSOR (IMU) LAST: the IMU marks the end of
 //! the batch. The t = 0 batch goes out as soon as the autopilot connects.
+//! With `[sim.faults]` the truth and mocap messages may be missing from a batch
+//! (loss, dropout) and a mocap sample may arrive steps after its measurement
+//! (latency); the HIL_SENSOR is always there.
 
 use std::io;
 use std::path::PathBuf;
@@ -192,6 +195,9 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
             opts.instance,
             opts.seed
         );
+        if let Some(faults) = cfg.faults.summary() {
+            eprintln!("sitl: fault injection: {faults}");
+        }
     }
 
     let mut link = loop {
@@ -271,7 +277,8 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     )
 }
 
-/// Sends one step's batch: truth, mocap if any, IMU last; one flush. Logs it.
+/// Sends one step's batch: truth (unless lost), mocap if any, IMU last; one
+/// flush. Logs it (truth.csv has every step, lost on the link or not).
 fn send_batch(
     link: &mut Link,
     out: &StepOutput,
@@ -288,7 +295,9 @@ fn send_batch(
         accel_mps2: out.accel_mps2,
     };
     let send = |link: &mut Link, m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
-    send(link, &encode_truth(&truth, origin))?;
+    if out.truth_delivered {
+        send(link, &encode_truth(&truth, origin))?;
+    }
     if let Some(m) = &out.mocap {
         let mocap = MocapMsg {
             time_us: m.time_us,
@@ -500,6 +509,16 @@ fn finish(
             stats.tx_msgs,
             counters.lockstep_mismatches
         );
+        if !stepper.faults().is_off() {
+            let m = stepper.mocap_fault_stats();
+            eprintln!(
+                "sitl: faults: mocap {} delivered, {} lost, {} in dropout; truth {} lost",
+                m.delivered,
+                m.lost,
+                m.dropped_out,
+                stepper.truth_lost()
+            );
+        }
     }
     code
 }
