@@ -69,6 +69,12 @@ pub struct LoopStats {
     pub ticks: u64,
     pub last_t_us: u64,
     pub bad_messages: u64,
+    /// Ticks whose own work (IMU sample in → actuator command out, including
+    /// the ground-station handling) took longer than the control period: the
+    /// deadline misses a real-time autopilot would have.
+    pub overruns: u64,
+    /// The longest tick's work, µs.
+    pub max_tick_us: u64,
 }
 
 /// The loop's fixed inputs.
@@ -163,6 +169,7 @@ pub fn run(
             }
         };
         let t_us = imu.time_us;
+        let work_began = std::time::Instant::now();
         pilot.on_imu(t_us, imu.gyro_radps, imu.accel_mps2);
         let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref(), pilot.healthy(t_us));
         if let Some(cfg) = driver.take_config() {
@@ -215,6 +222,11 @@ pub fn run(
             pilot.healthy(t_us),
         )?;
         driver.after_tick(t_us, &cmd, &out);
+        let work_us = work_began.elapsed().as_micros() as u64;
+        stats.max_tick_us = stats.max_tick_us.max(work_us);
+        if work_us as f64 > setup.nominal_dt_s * 1e6 {
+            stats.overruns += 1;
+        }
         stats.ticks += 1;
         stats.last_t_us = t_us;
     }

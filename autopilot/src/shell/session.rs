@@ -326,6 +326,15 @@ impl Session<'_> {
         let mut stats = LoopStats::default();
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
         driver.gcs.flush();
+        eprintln!(
+            "autopilot: {} control ticks, {} over the {:.1} ms period (longest {} µs); {} ground-station frames dropped as malformed, {} by the signing policy",
+            stats.ticks,
+            stats.overruns,
+            1e3 / self.cfg.autopilot.control_rate_hz,
+            stats.max_tick_us,
+            driver.gcs.links().counters().rx_bad,
+            driver.gcs.links().counters().rx_unsigned,
+        );
         let status = r.child.finish(Duration::from_secs(2));
         match end {
             Ok(LoopEnd::Signal { signal, t_us }) => {
