@@ -91,7 +91,7 @@ pub struct ExtraParams {
     /// holding, 2 return to launch. Choice: 0 (land), the safe end indoors.
     pub offboard_loss_action: u8,
     /// What a vehicle outside the geofence does (GF_ACTION): 0 warn only,
-    /// 1 hold, 2 return to launch, 3 land. Choice: 1 (hold), PX4's default.
+    /// 1 hold then land (after 5 s), 2 return to launch, 3 land. Choice: 1.
     pub fence_action: u8,
     /// Multiplier of every default telemetry rate (MAV_RATE_MULT); 0 streams
     /// nothing but the heartbeat. Choice: 1 (docs/mavlink.md's rates).
@@ -632,7 +632,7 @@ table! {
       description: "After the off-board loss hold: 0 land, 1 keep holding, 2 return (choice: 0)" }
       => extra_int!(offboard_loss_action);
     { name: "GF_ACTION", ty: Int32, unit: "", min: 0.0, max: 3.0,
-      description: "Outside the geofence: 0 warn, 1 hold, 2 return, 3 land (choice: 1, PX4)" }
+      description: "Outside the geofence: 0 warn, 1 hold then land, 2 return, 3 land (choice: 1)" }
       => extra_int!(fence_action);
     { name: "MAV_RATE_MULT", ty: Real32, unit: "1", min: 0.0, max: 10.0,
       description: "Multiplier of the default telemetry rates; 0: heartbeat only (choice: 1)" }

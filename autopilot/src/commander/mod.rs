@@ -136,6 +136,10 @@ impl FenceAction {
     }
 }
 
+/// The hold of a geofence breach (GF_ACTION 1) before it lands, s. Choice: 5 s,
+/// like the off-board and data-link holds: time for an operator to take over.
+pub const FENCE_HOLD_S: f64 = 5.0;
+
 /// How far beyond a geofence limit the estimate must be to count as a breach, m:
 /// well above the motion capture's noise and a hover's tracking error, so a
 /// vehicle sent to the limit itself does not trip it.
@@ -300,6 +304,98 @@ enum Purpose {
     Reposition,
 }
 
+/// The geofence: a cylinder about home, GF_MAX_HOR_DIST in radius, from 0.1 m
+/// to GF_MAX_VER_DIST above home.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fence {
+    pub home_m: Vec3,
+    pub max_height_m: f64,
+    pub max_distance_m: f64,
+}
+
+impl Fence {
+    /// A commanded point inside the fence, or the refusal naming the limit.
+    pub fn check_point(&self, p: &Vec3) -> Result<(), Refusal> {
+        let h = p.z - self.home_m.z;
+        if !(0.1..=self.max_height_m).contains(&h) {
+            return Err(Refusal::Denied(format!(
+                "Height {h:.2} m above home outside [0.1, {:.2}] m (GF_MAX_VER_DIST)",
+                self.max_height_m
+            )));
+        }
+        let d = (p.xy() - self.home_m.xy()).norm();
+        if d > self.max_distance_m {
+            return Err(Refusal::Denied(format!(
+                "Point {d:.2} m from home beyond {:.2} m (GF_MAX_HOR_DIST)",
+                self.max_distance_m
+            )));
+        }
+        Ok(())
+    }
+
+    /// Every point a sequence would fly, checked against the geofence (the
+    /// mission validator's up-front refusal): take-off heights, waypoints,
+    /// landing points and each trajectory sampled at 20 Hz over its duration.
+    /// The error names the leg.
+    pub fn check_sequence(&self, seq: &Sequence) -> Result<(), (usize, String)> {
+        use mission::Trajectory;
+        for (i, leg) in seq.legs.iter().enumerate() {
+            let bad = |e: Refusal| (i, e.text().to_string());
+            match leg {
+                Leg::Takeoff(t) => {
+                    let p = Vec3::new(self.home_m.x, self.home_m.y, t.height_m);
+                    self.check_point(&p).map_err(bad)?;
+                }
+                Leg::Goto { pos_m, .. } => {
+                    let p = Vec3::new(
+                        if pos_m[0].is_finite() {
+                            pos_m[0]
+                        } else {
+                            self.home_m.x
+                        },
+                        if pos_m[1].is_finite() {
+                            pos_m[1]
+                        } else {
+                            self.home_m.y
+                        },
+                        if pos_m[2].is_finite() {
+                            pos_m[2]
+                        } else {
+                            self.home_m.z + 1.0
+                        },
+                    );
+                    self.check_point(&p).map_err(bad)?;
+                }
+                Leg::Track { track, .. } => {
+                    let n = (track.duration_s * 20.0).ceil().clamp(1.0, 200_000.0) as usize;
+                    for k in 0..=n {
+                        let t = track.duration_s * k as f64 / n as f64;
+                        let p = track.trajectory.sample(t).pos_m;
+                        self.check_point(&p).map_err(|e| {
+                            (i, format!("trajectory at t = {t:.1} s: {}", e.text()))
+                        })?;
+                    }
+                }
+                Leg::Land { point_xy_m, .. } => {
+                    if let Some([x, y]) = point_xy_m {
+                        let d = (Vec3::new(*x, *y, 0.0).xy() - self.home_m.xy()).norm();
+                        if d > self.max_distance_m {
+                            return Err((
+                                i,
+                                format!(
+                                    "landing point {d:.2} m from home beyond {:.2} m (GF_MAX_HOR_DIST)",
+                                    self.max_distance_m
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The commander; see the module docs.
 pub struct Commander {
     cfg: CommanderConfig,
@@ -331,6 +427,10 @@ pub struct Commander {
     armed_on_ground_since_us: Option<u64>,
     /// Outside the geofence now (the action fires once per breach).
     fence_breached: bool,
+    /// The geofence hold began (GF_ACTION 1: it lands after FENCE_HOLD_S).
+    fence_hold_us: Option<u64>,
+    /// Off-board set-points outside the fence were refused (warned once).
+    offboard_fence_warned: bool,
     /// Last ground-station heartbeat (None: no ground station seen yet).
     gcs_seen_us: Option<u64>,
     /// The data-link failsafe fired at this time (cleared by a heartbeat).
@@ -381,6 +481,8 @@ impl Commander {
             mission_complete: false,
             armed_on_ground_since_us: None,
             fence_breached: false,
+            fence_hold_us: None,
+            offboard_fence_warned: false,
             gcs_seen_us: None,
             gcs_lost_us: None,
             estimate_ok: true,
@@ -535,7 +637,23 @@ impl Commander {
     }
 
     /// An off-board set-point arrived.
+    /// A set-point whose position lies outside the geofence is refused (it does
+    /// not count towards the stream either) with one STATUSTEXT per stream.
     pub fn offboard_setpoint(&mut self, t_us: u64, target: OffboardTarget) {
+        let p = target.pos_m;
+        if p.iter().all(|x| x.is_finite()) {
+            if let Err(e) = self.check_point(&Vec3::from(p)) {
+                if !self.offboard_fence_warned {
+                    self.offboard_fence_warned = true;
+                    self.events.push(text(
+                        Severity::Warning,
+                        format!("Off-board set-point refused: {}", e.text()),
+                    ));
+                }
+                return;
+            }
+        }
+        self.offboard_fence_warned = false;
         self.offboard.receive(t_us, target);
     }
 
@@ -668,21 +786,16 @@ impl Commander {
     }
 
     fn check_point(&self, p: &Vec3) -> Result<(), Refusal> {
-        let h = p.z - self.home_m.z;
-        if !(0.1..=self.cfg.max_height_m).contains(&h) {
-            return Err(Refusal::Denied(format!(
-                "Height {h:.2} m above home outside [0.1, {:.2}] m (GF_MAX_VER_DIST)",
-                self.cfg.max_height_m
-            )));
+        self.fence().check_point(p)
+    }
+
+    /// The geofence as it stands (home and the GF_* limits).
+    pub fn fence(&self) -> Fence {
+        Fence {
+            home_m: self.home_m,
+            max_height_m: self.cfg.max_height_m,
+            max_distance_m: self.cfg.max_distance_m,
         }
-        let d = (p.xy() - self.home_m.xy()).norm();
-        if d > self.cfg.max_distance_m {
-            return Err(Refusal::Denied(format!(
-                "Point {d:.2} m from home beyond {:.2} m (GF_MAX_HOR_DIST)",
-                self.cfg.max_distance_m
-            )));
-        }
-        Ok(())
     }
 
     /// The Appendix B landing as modes fly it: the stepwise descent ends 10 cm
@@ -1090,6 +1203,18 @@ impl Commander {
     }
 
     fn fence_check(&mut self, t_us: u64) {
+        // The hold of GF_ACTION 1 becomes a landing after FENCE_HOLD_S, unless
+        // the operator took over (changed mode) meanwhile.
+        if let Some(since) = self.fence_hold_us {
+            if self.mode != FlightMode::Loiter || !self.armed {
+                self.fence_hold_us = None;
+            } else if t_us.saturating_sub(since) as f64 * 1e-6 > FENCE_HOLD_S {
+                self.fence_hold_us = None;
+                self.events
+                    .push(text(Severity::Critical, "Geofence: hold over, landing"));
+                let _ = self.set_mode(t_us, FlightMode::Land);
+            }
+        }
         let Some(obs) = self.last_obs else { return };
         if !self.airborne {
             return;
@@ -1108,7 +1233,7 @@ impl Commander {
         self.fence_breached = true;
         let what = match self.cfg.fence_action {
             FenceAction::Warn => "warning only",
-            FenceAction::Hold => "holding",
+            FenceAction::Hold => "holding, then landing",
             FenceAction::Return => "returning",
             FenceAction::Land => "landing",
         };
@@ -1121,6 +1246,7 @@ impl Commander {
             FenceAction::Hold => {
                 self.last_sp = FlatOutput::hold(obs.pos_m, self.last_yaw_rad);
                 self.enter(FlightMode::Loiter);
+                self.fence_hold_us = Some(t_us);
             }
             FenceAction::Return
                 if self.mode != FlightMode::Rtl && self.mode != FlightMode::Land =>

@@ -434,6 +434,59 @@ fn geofence_breach_by_an_offboard_stream_holds_once() {
         .filter(|t| t.contains("Geofence breached"))
         .count();
     assert_eq!(breaches, 1);
+    // Then it lands after FENCE_HOLD_S.
+    s.run_s(FENCE_HOLD_S + 0.2);
+    assert_eq!(s.c.mode(), FlightMode::Land);
+    let o = s.run_s(20.0);
+    assert!(!o.armed);
+}
+
+#[test]
+fn offboard_setpoints_outside_the_fence_are_refused() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    for _ in 0..10 {
+        s.c.offboard_setpoint(s.t_us, offboard_target(10.0));
+        s.run_s(0.1);
+    }
+    assert!(
+        !s.c.offboard_streaming(s.t_us),
+        "refused set-points are no stream"
+    );
+    let n = s.texts().iter().filter(|t| t.contains("refused")).count();
+    assert_eq!(n, 1, "one warning per stream");
+}
+
+#[test]
+fn sequences_are_checked_against_the_fence() {
+    let s = Sim::new();
+    let fence = s.c.fence();
+    for (_, text) in mission::shipped_missions() {
+        let f = mission::MissionFile::from_toml_str(text).unwrap();
+        assert!(
+            fence.check_sequence(&Sequence::from_plan(&f.plan)).is_ok(),
+            "{}",
+            f.name
+        );
+    }
+    let far = Sequence {
+        legs: vec![Leg::Goto {
+            pos_m: [0.0, 6.0, 1.0],
+            yaw_rad: f64::NAN,
+            hold_s: 1.0,
+            acceptance_m: 0.1,
+            transfer: TransferSpec::default(),
+        }],
+    };
+    let e = fence.check_sequence(&far).unwrap_err();
+    assert_eq!(e.0, 0);
+    assert!(e.1.contains("GF_MAX_HOR_DIST"), "{}", e.1);
+    let mut high = mission::MissionFile::from_toml_str(mission::shipped_missions()[0].1).unwrap();
+    high.plan.takeoff.height_m = 10.0;
+    let e = fence
+        .check_sequence(&Sequence::from_plan(&high.plan))
+        .unwrap_err();
+    assert!(e.1.contains("GF_MAX_VER_DIST"), "{}", e.1);
 }
 
 #[test]

@@ -361,6 +361,7 @@ impl Gcs {
         let home = v.commander.home_m();
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
+        let fence = v.commander.fence();
         let mut converted: Option<autopilot::commander::MissionPlan> = None;
         let mut validate =
             |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
@@ -379,6 +380,14 @@ impl Gcs {
                 };
                 let c = mission::items::to_sequence(&items, &ctx)
                     .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
+                // Every point it would fly inside the geofence, up front.
+                fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
+                    let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                    (
+                        MavMissionResult::MAV_MISSION_DENIED,
+                        format!("item {item}: outside the geofence: {why}"),
+                    )
+                })?;
                 converted = Some(autopilot::commander::MissionPlan {
                     sequence: c.sequence,
                     leg_items: c.leg_items,
