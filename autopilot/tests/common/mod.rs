@@ -340,6 +340,392 @@ pub fn name(m: &MavMessage) -> &'static str {
     m.message_name()
 }
 
+// ---------------------------------------------------------------------------
+// Off-board and mission-protocol helpers (gcs_offboard.rs, gcs_missions.rs).
+
+/// SET_POSITION_TARGET_LOCAL_NED type masks (bits set = ignored).
+pub mod type_mask {
+    /// Position only: velocity, acceleration, yaw and yaw rate ignored.
+    pub const POSITION: u16 = 0b1101_1111_1000;
+    /// Velocity only.
+    pub const VELOCITY: u16 = 0b1101_1100_0111;
+    /// Acceleration only.
+    pub const ACCELERATION: u16 = 0b1100_0011_1111;
+    /// Position and velocity (acceleration, yaw and yaw rate ignored).
+    pub const POSITION_VELOCITY: u16 = 0b1101_1100_0000;
+    /// Bit 10: yaw ignored; bit 11: yaw rate ignored.
+    pub const YAW_IGNORE: u16 = 1 << 10;
+    pub const YAW_RATE_IGNORE: u16 = 1 << 11;
+}
+
+/// One off-board set-point (NED, as on the wire); NaN fields are sent as
+/// NaN, masking is the caller's `mask`.
+#[derive(Debug, Clone, Copy)]
+pub struct Setpoint {
+    pub frame: MavFrame,
+    pub mask: u16,
+    pub pos: [f32; 3],
+    pub vel: [f32; 3],
+    pub acc: [f32; 3],
+    pub yaw: f32,
+    pub yaw_rate: f32,
+}
+
+impl Setpoint {
+    /// Position only, LOCAL_NED.
+    pub fn position(pos: [f32; 3]) -> Self {
+        Self {
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            mask: type_mask::POSITION,
+            pos,
+            vel: [0.0; 3],
+            acc: [0.0; 3],
+            yaw: 0.0,
+            yaw_rate: 0.0,
+        }
+    }
+
+    /// Velocity only, LOCAL_NED.
+    pub fn velocity(vel: [f32; 3]) -> Self {
+        Self {
+            mask: type_mask::VELOCITY,
+            vel,
+            ..Self::position([0.0; 3])
+        }
+    }
+
+    /// Acceleration only, LOCAL_NED.
+    pub fn acceleration(acc: [f32; 3]) -> Self {
+        Self {
+            mask: type_mask::ACCELERATION,
+            acc,
+            ..Self::position([0.0; 3])
+        }
+    }
+
+    pub fn in_frame(self, frame: MavFrame) -> Self {
+        Self { frame, ..self }
+    }
+
+    /// Also command the yaw (NED, rad): clears the yaw-ignore bit.
+    pub fn with_yaw(self, yaw: f32) -> Self {
+        Self {
+            yaw,
+            mask: self.mask & !type_mask::YAW_IGNORE,
+            ..self
+        }
+    }
+
+    /// Command the yaw rate only (NED, rad/s): yaw ignored, yaw rate kept.
+    pub fn with_yaw_rate(self, yaw_rate: f32) -> Self {
+        Self {
+            yaw_rate,
+            mask: (self.mask | type_mask::YAW_IGNORE) & !type_mask::YAW_RATE_IGNORE,
+            ..self
+        }
+    }
+
+    pub fn message(&self, target_system: u8) -> MavMessage {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: 0,
+            x: self.pos[0],
+            y: self.pos[1],
+            z: self.pos[2],
+            vx: self.vel[0],
+            vy: self.vel[1],
+            vz: self.vel[2],
+            afx: self.acc[0],
+            afy: self.acc[1],
+            afz: self.acc[2],
+            yaw: self.yaw,
+            yaw_rate: self.yaw_rate,
+            type_mask: PositionTargetTypemask::from_bits_truncate(self.mask),
+            target_system,
+            target_component: 1,
+            coordinate_frame: self.frame,
+        })
+    }
+}
+
+/// The vehicle's clock in a message, if it carries one.
+pub fn time_boot_ms(m: &MavMessage) -> Option<u32> {
+    match m {
+        MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+        MavMessage::ATTITUDE_QUATERNION(a) => Some(a.time_boot_ms),
+        MavMessage::LOCAL_POSITION_NED(p) => Some(p.time_boot_ms),
+        MavMessage::GLOBAL_POSITION_INT(p) => Some(p.time_boot_ms),
+        MavMessage::POSITION_TARGET_LOCAL_NED(p) => Some(p.time_boot_ms),
+        _ => None,
+    }
+}
+
+/// What a mission upload saw.
+#[derive(Debug, Clone, Default)]
+pub struct Upload {
+    /// The seq of every MISSION_REQUEST_INT (or MISSION_REQUEST), in order.
+    pub requests: Vec<u16>,
+    /// Wall time of each request since MISSION_COUNT went out, s.
+    pub request_times_s: Vec<f64>,
+    /// How many of the requests were the legacy MISSION_REQUEST.
+    pub legacy_requests: usize,
+    /// The final MISSION_ACK (None: none within the timeout).
+    pub ack: Option<MISSION_ACK_DATA>,
+}
+
+impl Upload {
+    pub fn result(&self) -> Option<MavMissionResult> {
+        self.ack.as_ref().map(|a| a.mavtype)
+    }
+}
+
+impl Gcs {
+    /// STATUSTEXTs received so far with their chunks joined (MAVLink 2 splits
+    /// a text over 50 characters into chunks sharing an `id`), in order.
+    pub fn full_texts(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        let mut open: Option<u16> = None;
+        for m in &self.rx {
+            let MavMessage::STATUSTEXT(s) = m else {
+                continue;
+            };
+            let t = s.text.to_str().unwrap_or("");
+            match open {
+                Some(id) if s.id == id && s.chunk_seq > 0 => {
+                    out.last_mut().expect("open text").push_str(t);
+                }
+                _ => out.push(t.to_string()),
+            }
+            open = (s.id != 0 && t.len() == 50).then_some(s.id);
+        }
+        out
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL for message `id` at `hz` (sim time).
+    pub fn set_rate(&mut self, id: u32, hz: f32) -> Option<MavResult> {
+        self.command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id as f32, 1e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    }
+
+    pub fn send_setpoint(&mut self, sp: &Setpoint) {
+        let m = sp.message(self.system_id);
+        self.send(&m);
+    }
+
+    /// Streams set-points at `hz` (wall clock) for `dur`, `f(elapsed_s)` giving
+    /// each; receives in between. Returns what arrived meanwhile.
+    pub fn stream(
+        &mut self,
+        dur: Duration,
+        hz: f64,
+        mut f: impl FnMut(f64) -> Setpoint,
+    ) -> Vec<MavMessage> {
+        let start = Instant::now();
+        let period = Duration::from_secs_f64(1.0 / hz);
+        let mut next = start;
+        let mut got = Vec::new();
+        while start.elapsed() < dur {
+            let sp = f(start.elapsed().as_secs_f64());
+            self.send_setpoint(&sp);
+            next += period;
+            let wait = next.saturating_duration_since(Instant::now());
+            got.extend(self.pump(wait));
+        }
+        got
+    }
+
+    /// As [`stream`](Self::stream), but timed by the vehicle's clock (the
+    /// time_boot_ms of its telemetry, to one telemetry period): runs until
+    /// `dur` of simulation time has passed and gives `f` the simulation time
+    /// since the start, s. Set-points still go out at `hz` of wall time.
+    pub fn stream_sim(
+        &mut self,
+        dur: Duration,
+        hz: f64,
+        mut f: impl FnMut(f64) -> Setpoint,
+    ) -> Vec<MavMessage> {
+        let period = Duration::from_secs_f64(1.0 / hz);
+        let mut got = Vec::new();
+        let mut t0: Option<u32> = None;
+        let mut now_ms: Option<u32> = None;
+        let wall_limit = Instant::now() + dur * 10 + Duration::from_secs(10);
+        let mut next = Instant::now();
+        loop {
+            let elapsed = match (t0, now_ms) {
+                (Some(a), Some(b)) => f64::from(b.saturating_sub(a)) * 1e-3,
+                _ => 0.0,
+            };
+            if elapsed >= dur.as_secs_f64() {
+                return got;
+            }
+            assert!(Instant::now() < wall_limit, "no telemetry clock");
+            let sp = f(elapsed);
+            self.send_setpoint(&sp);
+            next += period;
+            let wait = next.saturating_duration_since(Instant::now());
+            for m in self.pump(wait) {
+                if let Some(t) = time_boot_ms(&m) {
+                    t0.get_or_insert(t);
+                    now_ms = Some(now_ms.map_or(t, |n| n.max(t)));
+                }
+                got.push(m);
+            }
+        }
+    }
+
+    /// Arms, takes off to MIS_TAKEOFF_ALT and waits for the hover (the
+    /// take-off ends in AUTO.LOITER, armed). Panics with the reason otherwise.
+    pub fn takeoff_and_hover(&mut self, timeout: Duration) {
+        // Arming needs the position estimate (SYS_STATUS PREARM_CHECK health).
+        let healthy = self.wait_for(Duration::from_secs(10), |m| {
+            matches!(m, MavMessage::SYS_STATUS(s) if s
+                .onboard_control_sensors_health
+                .contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK))
+        });
+        assert!(healthy.is_some(), "no position estimate");
+        assert_eq!(
+            self.arm(),
+            Some(MavResult::MAV_RESULT_ACCEPTED),
+            "arm; texts {:?}",
+            self.full_texts()
+        );
+        assert_eq!(
+            self.takeoff_default(),
+            Some(MavResult::MAV_RESULT_ACCEPTED),
+            "takeoff; texts {:?}",
+            self.full_texts()
+        );
+        let loiter = (4 << 16) | (3 << 24); // AUTO.LOITER
+        let hover = self.wait_for(timeout, |m| {
+            matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == loiter
+                && h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+        });
+        assert!(
+            hover.is_some(),
+            "no hover (AUTO.LOITER) after the take-off; texts {:?}",
+            self.full_texts()
+        );
+    }
+
+    /// Uploads `items` (seq, frame, command, params, x, y, z as given; target
+    /// ids filled in), answering each request with the item it names, and
+    /// returns what the vehicle asked and answered.
+    pub fn upload_mission(&mut self, items: &[MISSION_ITEM_INT_DATA]) -> Upload {
+        self.upload_mission_with(items.len() as u16, |seq| {
+            items.get(usize::from(seq)).cloned()
+        })
+    }
+
+    /// As [`upload_mission`](Self::upload_mission) with MISSION_COUNT `count`
+    /// and `answer(seq)` choosing what is sent for each request (None: send
+    /// nothing). Gives up 12 s after the last message from the vehicle.
+    #[allow(deprecated)] // MISSION_REQUEST: a legacy request is counted
+    pub fn upload_mission_with(
+        &mut self,
+        count: u16,
+        mut answer: impl FnMut(u16) -> Option<MISSION_ITEM_INT_DATA>,
+    ) -> Upload {
+        let start = Instant::now();
+        self.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: self.system_id,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }));
+        let mut up = Upload::default();
+        loop {
+            let m = self.wait_for(Duration::from_secs(12), |m| {
+                matches!(
+                    m,
+                    MavMessage::MISSION_REQUEST_INT(_)
+                        | MavMessage::MISSION_REQUEST(_)
+                        | MavMessage::MISSION_ACK(_)
+                )
+            });
+            let seq = match m {
+                Some(MavMessage::MISSION_REQUEST_INT(r)) => r.seq,
+                Some(MavMessage::MISSION_REQUEST(r)) => {
+                    up.legacy_requests += 1;
+                    r.seq
+                }
+                Some(MavMessage::MISSION_ACK(a)) => {
+                    up.ack = Some(a);
+                    return up;
+                }
+                _ => return up,
+            };
+            up.requests.push(seq);
+            up.request_times_s.push(start.elapsed().as_secs_f64());
+            if let Some(mut item) = answer(seq) {
+                item.target_system = self.system_id;
+                item.target_component = 1;
+                self.send(&MavMessage::MISSION_ITEM_INT(item));
+            }
+        }
+    }
+
+    /// Downloads the mission: MISSION_REQUEST_LIST, then MISSION_REQUEST_INT
+    /// for each item, then MISSION_ACK. Err says what did not come.
+    pub fn download_mission(&mut self) -> Result<Vec<MISSION_ITEM_INT_DATA>, String> {
+        let (s, c) = (self.system_id, 1);
+        let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
+        self.send(&MavMessage::MISSION_REQUEST_LIST(
+            MISSION_REQUEST_LIST_DATA {
+                target_system: s,
+                target_component: c,
+                mission_type: mt,
+            },
+        ));
+        let count = match self.wait_for(Duration::from_secs(3), |m| {
+            matches!(m, MavMessage::MISSION_COUNT(_))
+        }) {
+            Some(MavMessage::MISSION_COUNT(c)) => c.count,
+            _ => return Err("no MISSION_COUNT".into()),
+        };
+        let mut items = Vec::new();
+        for seq in 0..count {
+            self.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: s,
+                target_component: c,
+                mission_type: mt,
+            }));
+            match self.wait_for(Duration::from_secs(3), |m| {
+                matches!(m, MavMessage::MISSION_ITEM_INT(i) if i.seq == seq)
+                    || matches!(m, MavMessage::MISSION_ACK(_))
+            }) {
+                Some(MavMessage::MISSION_ITEM_INT(i)) => items.push(i),
+                other => return Err(format!("item {seq}: got {other:?}")),
+            }
+        }
+        self.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: s,
+            target_component: c,
+            mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+            mission_type: mt,
+            opaque_id: 0,
+        }));
+        Ok(items)
+    }
+
+    /// MISSION_CLEAR_ALL and the MISSION_ACK result.
+    pub fn clear_mission(&mut self) -> Option<MavMissionResult> {
+        self.send(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+            target_system: self.system_id,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }));
+        match self.wait_for(Duration::from_secs(3), |m| {
+            matches!(m, MavMessage::MISSION_ACK(_))
+        }) {
+            Some(MavMessage::MISSION_ACK(a)) => Some(a.mavtype),
+            _ => None,
+        }
+    }
+}
+
 // Helpers for gcs_commands.rs, gcs_params.rs and gcs_telemetry.rs.
 
 /// The PX4 custom modes (main << 16 | sub << 24) the vehicle reports.
