@@ -40,6 +40,8 @@ pub struct Pilot {
     mixer: Mixer,
     airframe: Airframe,
     recovery_ticks: u64,
+    /// The blind descent's speed integral, m/s².
+    blind_trim_mps2: f64,
 }
 
 impl Pilot {
@@ -51,6 +53,7 @@ impl Pilot {
             mixer: Mixer::new(cfg.airframe.arm_m, cfg.airframe.yaw_coeff_m),
             airframe: cfg.airframe,
             recovery_ticks: 0,
+            blind_trim_mps2: 0.0,
         }
     }
 
@@ -119,11 +122,29 @@ impl Pilot {
 
     /// The blind descent (motion capture lost): [`recovery::descent_wrench`] on the
     /// dead-reckoned estimate, through the same allocation as [`Pilot::control`].
-    pub fn control_blind_descent(&mut self, time_us: u64, v_down_mps: f64) -> PilotOutput {
+    pub fn control_blind_descent(
+        &mut self,
+        time_us: u64,
+        v_down_mps: f64,
+        dt_s: f64,
+    ) -> PilotOutput {
+        /// Integral gain of the descent speed, 1/s²: a time constant of ~2 s,
+        /// slower than the proportional part (0.5 s) so the two do not fight.
+        const K_I: f64 = 1.0;
         let estimate = self.estimator.state(time_us);
         let rotor_cmd_n = match estimate {
             Some(state) => {
-                let wrench = recovery::descent_wrench(&state, &self.airframe, v_down_mps);
+                let e = -v_down_mps.abs() - state.vel_mps.z;
+                if e.is_finite() && dt_s.is_finite() && dt_s > 0.0 {
+                    // Bounded to ±2 m/s²: a bad estimate cannot wind it up.
+                    self.blind_trim_mps2 = (self.blind_trim_mps2 + K_I * e * dt_s).clamp(-2.0, 2.0);
+                }
+                let wrench = recovery::descent_wrench_trimmed(
+                    &state,
+                    &self.airframe,
+                    v_down_mps,
+                    self.blind_trim_mps2,
+                );
                 self.mixer
                     .allocate(&wrench, self.airframe.rotor_max_n)
                     .forces_n

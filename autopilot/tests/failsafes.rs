@@ -197,3 +197,144 @@ fn low_battery_warns_then_lands() {
     );
     assert_soft_touchdown(&mut g);
 }
+
+fn config_file(g_name: &str, toml: &str) -> String {
+    let dir = common::scratch(&format!("{g_name}-cfg"));
+    let p = dir.join("faults.toml");
+    std::fs::write(&p, toml).expect("config");
+    p.display().to_string()
+}
+
+#[test]
+fn motion_capture_loss_descends_blind_and_disarms() {
+    // The motion capture stops for good 12 s into the flight (take-off done).
+    let cfg = config_file("fs-mocap", "[sim.faults]\nmocap_dropout_start_s = 12.0\n");
+    let mut g = Gcs::start(
+        "fs-mocap",
+        VehicleOpts {
+            speed: "2",
+            extra: vec!["--config".into(), cfg],
+            ..Default::default()
+        },
+    );
+    take_off(&mut g, false);
+    let lost = g.wait_for(Duration::from_secs(15), |m| {
+        matches!(m, MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("Motion capture lost"))
+    });
+    assert!(lost.is_some(), "no STATUSTEXT: {:?}", g.texts());
+    // SYS_STATUS says the position source is unhealthy, the heartbeat CRITICAL.
+    let st = g.wait_for(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::SYS_STATUS(_))
+    });
+    if let Some(MavMessage::SYS_STATUS(s)) = st {
+        assert!(!s
+            .onboard_control_sensors_health
+            .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_VISION_POSITION));
+    }
+    let hb = g.heartbeat().expect("heartbeat");
+    assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
+    wait_disarmed(&mut g, Duration::from_secs(20));
+    assert!(
+        g.texts().iter().any(|t| t.contains("touchdown")),
+        "{:?}",
+        g.texts()
+    );
+    assert_soft_touchdown(&mut g);
+}
+
+#[test]
+fn weakened_rotor_is_flown_through_without_nan() {
+    // Rotor 1 loses 20 % of its thrust 10 s in: the allocation and the
+    // integrators absorb it; the vehicle stays level near its set-point. (At
+    // 25-30 % rotor 1 saturates: the vehicle stays level but sinks; docs/failsafes.md.)
+    let cfg = config_file(
+        "fs-rotor",
+        "[sim.faults.weak_rotor]\nindex = 1\nfactor = 0.8\nstart_s = 10.0\n",
+    );
+    let mut g = Gcs::start(
+        "fs-rotor",
+        VehicleOpts {
+            speed: "2",
+            extra: vec!["--config".into(), cfg],
+            ..Default::default()
+        },
+    );
+    take_off(&mut g, false);
+    let end = Instant::now() + Duration::from_secs(8);
+    let mut worst = 0.0f32;
+    while Instant::now() < end {
+        for m in g.pump(Duration::from_millis(200)) {
+            match m {
+                MavMessage::LOCAL_POSITION_NED(p) => {
+                    assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
+                    worst = worst.max((p.x * p.x + p.y * p.y + (p.z + 1.0).powi(2)).sqrt());
+                }
+                MavMessage::ATTITUDE(a) => {
+                    assert!(a.roll.is_finite() && a.pitch.is_finite());
+                    assert!(a.roll.abs() < 0.6 && a.pitch.abs() < 0.6, "tilt limited");
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(worst < 0.3, "hover error {worst:.3} m with a weak rotor");
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    wait_disarmed(&mut g, Duration::from_secs(30));
+    assert_soft_touchdown(&mut g);
+}
+
+#[test]
+fn geofence_breach_holds_then_lands() {
+    // An off-board velocity stream carries the vehicle out of a 1 m fence.
+    let mut g = Gcs::start(
+        "fs-fence",
+        VehicleOpts {
+            speed: "1",
+            ..Default::default()
+        },
+    );
+    param_set(&mut g, "GF_MAX_HOR_DIST", 1.0);
+    take_off(&mut g, false);
+    let sp = |vx: f32| {
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+            vx,
+            z: -1.0,
+            type_mask: PositionTargetTypemask::from_bits_truncate(0b1101_1100_0011),
+            target_system: 1,
+            target_component: 1,
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            ..Default::default()
+        })
+    };
+    for _ in 0..10 {
+        g.send(&sp(0.4));
+        g.pump(Duration::from_millis(50));
+    }
+    assert_eq!(g.set_mode(6, 0), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let end = Instant::now() + Duration::from_secs(10);
+    let mut breached = false;
+    while Instant::now() < end && !breached {
+        g.send(&sp(0.4));
+        breached = g
+            .pump(Duration::from_millis(50))
+            .iter()
+            .any(|m| matches!(m, MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("Geofence breached")));
+    }
+    assert!(breached, "no breach: {:?}", g.texts());
+    let hold = g.heartbeat().expect("heartbeat");
+    assert_eq!(hold.custom_mode, (4 << 16) | (3 << 24), "holds first");
+    let landing = g.wait_for(
+        Duration::from_secs(8),
+        |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == (4 << 16) | (6 << 24)),
+    );
+    assert!(
+        landing.is_some(),
+        "no landing after the hold: {:?}",
+        g.texts()
+    );
+    wait_disarmed(&mut g, Duration::from_secs(30));
+    assert_soft_touchdown(&mut g);
+}

@@ -20,10 +20,14 @@ pub const ROTOR_DIRECTION: [[f64; 3]; 4] = [
 ];
 
 /// Largest fraction of the requested collective thrust the allocator may add or
-/// remove to make room for roll/pitch torque. Choice: 15 %, which keeps a hover
-/// above 0.85 g of lift while still letting small attitude corrections through
-/// untouched near the rotor limits.
-pub const THRUST_SHIFT_MAX_FRAC: f64 = 0.15;
+/// remove to make room for roll/pitch torque. Choice: 35 %. With 15 % (the first
+/// choice) a rotor that lost 25 % of its thrust (SITL fault injection) left too
+/// little room for the balancing torque and the vehicle flipped (in-process
+/// table6-setpoint, rotor 1 at 0.75 from 10 s: 12 886 recovery ticks); with 35 %
+/// it stays level and sinks instead. The table6-circle step (1 m lateral at
+/// 0.5 m height), which motivated bounding the shift at all, still flies (its
+/// tests pass unchanged).
+pub const THRUST_SHIFT_MAX_FRAC: f64 = 0.35;
 
 /// Total thrust and body torques.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

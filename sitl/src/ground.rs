@@ -36,6 +36,9 @@ pub struct GroundContact {
     pub on_ground: bool,
     /// World velocity at the last air → floor transition, m/s.
     pub last_touchdown_vel_mps: Option<Vec3>,
+    /// Sum of the velocity changes the floor has imposed, m/s (world): the
+    /// impulse an accelerometer feels at an impact (see `Sensors::sample`).
+    pub impulse_dv_mps: Vec3,
 }
 
 impl GroundContact {
@@ -53,6 +56,8 @@ impl GroundContact {
             if !self.on_ground {
                 self.last_touchdown_vel_mps = Some(s.vel_mps);
             }
+            // The floor's impulse: what an accelerometer feels at the impact.
+            self.impulse_dv_mps -= s.vel_mps;
             s.pos_m.z = 0.0;
             s.vel_mps = Vec3::zeros();
             s.rate_radps = Vec3::zeros();

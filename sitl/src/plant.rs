@@ -86,6 +86,7 @@ impl Plant {
             contact: GroundContact {
                 on_ground: cfg.ground.enabled,
                 last_touchdown_vel_mps: None,
+                impulse_dv_mps: Vec3::zeros(),
             },
             time_us: 0,
         })
@@ -224,6 +225,11 @@ impl Plant {
     /// since `new`/`set_state`).
     pub fn last_touchdown_speed_mps(&self) -> Option<f64> {
         self.contact.last_touchdown_vel_mps.map(|v| v.norm())
+    }
+
+    /// Total velocity change imposed by the floor so far, m/s (world).
+    pub fn contact_impulse_dv_mps(&self) -> Vec3 {
+        self.contact.impulse_dv_mps
     }
 
     /// World velocity at the last touchdown, m/s.

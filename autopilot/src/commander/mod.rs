@@ -314,7 +314,32 @@ pub struct Fence {
 }
 
 impl Fence {
-    /// A commanded point inside the fence, or the refusal naming the limit.
+    /// A point inside the cylinder (any height up to the top: an off-board
+    /// stream may put the vehicle down on the floor), or the refusal.
+    pub fn check_inside(&self, p: &Vec3) -> Result<(), Refusal> {
+        let h = p.z - self.home_m.z;
+        if h > self.max_height_m {
+            return Err(Refusal::Denied(format!(
+                "Height {h:.2} m above home beyond {:.2} m (GF_MAX_VER_DIST)",
+                self.max_height_m
+            )));
+        }
+        self.check_distance(p)
+    }
+
+    fn check_distance(&self, p: &Vec3) -> Result<(), Refusal> {
+        let d = (p.xy() - self.home_m.xy()).norm();
+        if d > self.max_distance_m {
+            return Err(Refusal::Denied(format!(
+                "Point {d:.2} m from home beyond {:.2} m (GF_MAX_HOR_DIST)",
+                self.max_distance_m
+            )));
+        }
+        Ok(())
+    }
+
+    /// A commanded flight point (take-off, reposition, mission): inside the
+    /// fence and at least 0.1 m above home, or the refusal naming the limit.
     pub fn check_point(&self, p: &Vec3) -> Result<(), Refusal> {
         let h = p.z - self.home_m.z;
         if !(0.1..=self.max_height_m).contains(&h) {
@@ -642,7 +667,7 @@ impl Commander {
     pub fn offboard_setpoint(&mut self, t_us: u64, target: OffboardTarget) {
         let p = target.pos_m;
         if p.iter().all(|x| x.is_finite()) {
-            if let Err(e) = self.check_point(&Vec3::from(p)) {
+            if let Err(e) = self.fence().check_inside(&Vec3::from(p)) {
                 if !self.offboard_fence_warned {
                     self.offboard_fence_warned = true;
                     self.events.push(text(
@@ -1056,12 +1081,17 @@ impl Commander {
         if self.mode == FlightMode::Offboard {
             self.offboard_tick(t_us);
         }
-        self.fence_check(t_us);
-        self.gcs_check(t_us);
-        self.battery_check(t_us);
+        // The blind descent comes first: with the position estimate gone the
+        // other failsafes (fence, data link, battery landing) would fly the
+        // position controller on a drifting dead reckoning.
         if self.blind_check(t_us) {
             return self.output(self.armed, false, 3.0);
         }
+        if self.estimate_ok {
+            self.fence_check(t_us);
+        }
+        self.gcs_check(t_us);
+        self.battery_check(t_us);
         let mut phase_code = 5.0;
         if let Some((runner, purpose)) = self.runner.as_mut() {
             let purpose = *purpose;
@@ -1223,11 +1253,18 @@ impl Commander {
         let d = (obs.pos_m.xy() - self.home_m.xy()).norm();
         let out = h > self.cfg.max_height_m + FENCE_MARGIN_M
             || d > self.cfg.max_distance_m + FENCE_MARGIN_M;
-        if !out {
+        // Hysteresis: a breach ends only back inside the fence itself, so a
+        // vehicle holding at the margin does not trip it again and again.
+        let inside = h <= self.cfg.max_height_m && d <= self.cfg.max_distance_m;
+        if inside {
             self.fence_breached = false;
             return;
         }
-        if self.fence_breached {
+        // Already acting on it, or landing / returning anyway.
+        if !out
+            || self.fence_breached
+            || matches!(self.mode, FlightMode::Land | FlightMode::Rtl)
+        {
             return;
         }
         self.fence_breached = true;

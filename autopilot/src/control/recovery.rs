@@ -38,6 +38,18 @@ pub fn level_wrench(state: &VehicleState, airframe: &Airframe) -> Wrench {
 /// constant: quick, yet far below the attitude loop's bandwidth), and the
 /// thrust kept within [0.5, 1.5] m g so a bad estimate cannot drop or launch it.
 pub fn descent_wrench(state: &VehicleState, airframe: &Airframe, v_down_mps: f64) -> Wrench {
+    descent_wrench_trimmed(state, airframe, v_down_mps, 0.0)
+}
+
+/// [`descent_wrench`] plus `trim_mps2`, the integral of the speed error that
+/// the caller keeps (the model's mass and the tilted rotors differ from the
+/// truth by a few percent: without it the descent settles ~0.2 m/s fast).
+pub fn descent_wrench_trimmed(
+    state: &VehicleState,
+    airframe: &Airframe,
+    v_down_mps: f64,
+    trim_mps2: f64,
+) -> Wrench {
     const K_V: f64 = 2.0;
     let level = level_wrench(state, airframe);
     let w = airframe.mass_kg * GRAVITY_MPS2;
@@ -46,7 +58,12 @@ pub fn descent_wrench(state: &VehicleState, airframe: &Airframe, v_down_mps: f64
     if !(vz.is_finite() && r33.is_finite()) {
         return level;
     }
-    let acc = K_V * (-v_down_mps.abs() - vz);
+    let trim = if trim_mps2.is_finite() {
+        trim_mps2
+    } else {
+        0.0
+    };
+    let acc = K_V * (-v_down_mps.abs() - vz) + trim;
     let thrust = airframe.mass_kg * (GRAVITY_MPS2 + acc) / r33.max(0.5);
     Wrench {
         thrust_n: thrust.clamp(0.5 * w, 1.5 * w) * f64::from(u8::from(r33 > 0.0)),

@@ -190,7 +190,7 @@ pub fn run(
         };
         prev_t_us = Some(t_us);
         let out = if cmd.armed && cmd.descend_blind {
-            pilot.control_blind_descent(t_us, autopilot::commander::BLIND_DESCENT_MPS)
+            pilot.control_blind_descent(t_us, autopilot::commander::BLIND_DESCENT_MPS, dt_s)
         } else {
             pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
         };

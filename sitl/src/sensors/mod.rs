@@ -11,6 +11,7 @@ pub mod imu;
 pub mod mocap;
 pub mod noise;
 
+use qball::Vec3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -148,6 +149,8 @@ pub struct Sensors {
     next_mocap_us: Option<u64>,
     next_imu_us: Option<u64>,
     last_time_us: Option<u64>,
+    /// The plant's floor impulse at the last IMU sample, m/s.
+    last_impulse_dv_mps: Vec3,
 }
 
 /// True when a sensor with `period` is due at `t`; advances `next` past `t`.
@@ -185,6 +188,7 @@ impl Sensors {
             next_mocap_us: None,
             next_imu_us: None,
             last_time_us: None,
+            last_impulse_dv_mps: Vec3::zeros(),
         })
     }
 
@@ -215,8 +219,21 @@ impl Sensors {
         }
         self.last_time_us = Some(t);
         let truth = plant.state();
-        let imu = due(&mut self.next_imu_us, t, self.imu_period_us)
-            .then(|| self.imu.measure(truth, &plant.accel_mps2(), t));
+        let imu = due(&mut self.next_imu_us, t, self.imu_period_us).then(|| {
+            // The floor stops the vehicle within one physics step without a
+            // force in the integrator; a real accelerometer feels that impact,
+            // so its impulse since the last sample is added as the mean
+            // acceleration over the period (zero, and so bit-identical, in
+            // flight). Without it a vehicle that lands keeps integrating its
+            // impact speed (the blind descent's touchdown test needs it).
+            let dv = plant.contact_impulse_dv_mps() - self.last_impulse_dv_mps;
+            self.last_impulse_dv_mps = plant.contact_impulse_dv_mps();
+            let mut a = plant.accel_mps2();
+            if dv != Vec3::zeros() {
+                a += dv / (self.imu_period_us as f64 * 1e-6);
+            }
+            self.imu.measure(truth, &a, t)
+        });
         let mocap = due(&mut self.next_mocap_us, t, self.mocap_period_us)
             .then(|| self.mocap.measure(truth, t));
         SensorFrame { imu, mocap }
@@ -439,6 +456,37 @@ mod tests {
         let imu = sensors.sample(&plant).imu.unwrap();
         assert_eq!(imu.accel_mps2, Vec3::new(0.0, 0.0, GRAVITY_MPS2));
         assert_eq!(imu.gyro_radps, Vec3::zeros());
+    }
+
+    #[test]
+    fn the_accelerometer_feels_a_touchdown() {
+        // A free fall from 0.2 m: integrating the specific force minus gravity
+        // over the whole fall and the stop gives back a velocity of zero.
+        let mut sim = SimConfig::default();
+        sim.sensors.noise = false;
+        let mut plant = Plant::new(&sim, 0).unwrap();
+        let mut s = *plant.state();
+        s.pos_m.z = 0.2;
+        plant.set_state(s);
+        let mut sensors = Sensors::new(&sim.sensors, plant.physics_dt_us(), 3).unwrap();
+        let dt = sensors.imu_period_us() as f64 * 1e-6;
+        let mut v = 0.0;
+        let mut touched = false;
+        for _ in 0..1000 {
+            plant.step(&[0.0; 4]);
+            if let Some(imu) = sensors.sample(&plant).imu {
+                let a_world = plant.state().rot * imu.accel_mps2;
+                v += (a_world.z - GRAVITY_MPS2) * dt;
+            }
+            touched |= plant.on_ground();
+        }
+        assert!(touched);
+        // Without the impulse this would be the impact speed, √(2 g h) = 1.98
+        // m/s; what is left is the rectangle rule's one sample of g·dt.
+        assert!(
+            v.abs() <= 1.01 * GRAVITY_MPS2 * dt,
+            "integrated vertical speed after landing: {v}"
+        );
     }
 
     #[test]

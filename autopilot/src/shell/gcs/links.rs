@@ -50,7 +50,8 @@ pub enum Decoded {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkCounters {
     pub rx_msgs: u64,
-    /// Frames dropped: bad CRC, garbage, truncated.
+    /// Junk dropped (bad CRC, garbage, truncated frames): on UDP each datagram
+    /// holding junk counts once, on TCP each stretch of junk between frames.
     pub rx_bad: u64,
     /// Frames dropped by the signing policy: unsigned, bad signature, replayed
     /// or stale timestamp.
@@ -114,8 +115,73 @@ impl Read for Feed {
 struct TcpPeer {
     stream: TcpStream,
     reader: mavlink::MavlinkReader<Feed>,
+    junk: StreamJunk,
     id: PeerId,
     open: bool,
+}
+
+/// The longest frame the crate's decoder reads: a signed MAVLink 2 frame with
+/// 255 payload bytes and the crate's 32-bit system id header extension.
+const MAX_FRAME_LEN: usize = 1 + 12 + 255 + 2 + 13;
+
+/// Junk accounting of a byte stream (TCP) whose frames the crate's decoder
+/// finds, which skips junk silently. It keeps a copy of the bytes not yet
+/// accounted for. A frame the decoder returns is the first occurrence of its
+/// bytes in the copy (the decoder tries every frame marker in order, so an
+/// earlier copy would have been returned first): what precedes it was
+/// discarded, junk. Once the decoder has drained its input it holds at most a
+/// partial frame, so bytes more than a frame's length behind the end are junk
+/// too. Each stretch of junk between two frames counts once, as a datagram
+/// with junk does on UDP.
+#[derive(Debug, Default)]
+struct StreamJunk {
+    bytes: Vec<u8>,
+    pos: usize,
+    /// The current stretch of junk is counted already.
+    counted: bool,
+}
+
+impl StreamJunk {
+    /// Bytes handed to the decoder.
+    fn fed(&mut self, b: &[u8]) {
+        self.bytes.extend_from_slice(b);
+    }
+
+    /// The decoder returned `frame`: 1 if it ends a stretch of junk not yet
+    /// counted, else 0.
+    fn frame(&mut self, frame: &[u8]) -> u64 {
+        let rest = &self.bytes[self.pos..];
+        let at = if rest.starts_with(frame) {
+            Some(0)
+        } else {
+            rest.windows(frame.len().max(1)).position(|w| w == frame)
+        };
+        let Some(at) = at else {
+            // Cannot happen (every frame comes from these bytes): start over.
+            self.pos = self.bytes.len();
+            self.counted = false;
+            return 0;
+        };
+        self.pos += at + frame.len();
+        let new = u64::from(at > 0 && !self.counted);
+        self.counted = false;
+        new
+    }
+
+    /// The decoder has drained its input: 1 if that leaves junk behind (more
+    /// than a partial frame) in a stretch not yet counted, else 0.
+    fn drained(&mut self) -> u64 {
+        let keep = MAX_FRAME_LEN - 1;
+        let mut new = 0;
+        if self.bytes.len() - self.pos > keep {
+            self.pos = self.bytes.len() - keep;
+            new = u64::from(!self.counted);
+            self.counted = true;
+        }
+        self.bytes.drain(..self.pos);
+        self.pos = 0;
+        new
+    }
 }
 
 /// What a peer is.
@@ -344,7 +410,11 @@ impl Links {
                     Err(_) => break,
                 };
                 read += n;
-                let peer = self.udp_peer(li, from);
+                // The sender becomes a peer (gets answers and telemetry) with its
+                // first admitted frame, not with junk: a spoofed source address
+                // sending garbage must neither receive streams nor push a real
+                // ground station out of the peer table.
+                let mut peer: Option<PeerId> = None;
                 let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
                 // A datagram holds whole frames: bytes left over are junk (a bad
                 // CRC, a truncated or garbage frame), counted once per datagram.
@@ -356,6 +426,10 @@ impl Links {
                             if !self.admit(&raw) {
                                 continue;
                             }
+                            let peer = match peer {
+                                Some(p) => p,
+                                None => *peer.insert(self.udp_peer(li, from)),
+                            };
                             self.counters.rx_msgs += 1;
                             self.received.push(raw_bytes(&raw).to_vec());
                             out.push(Incoming {
@@ -385,6 +459,7 @@ impl Links {
                     Ok(n) => {
                         read += n;
                         self.tcp[ti].reader.get_mut().0.extend(&buf[..n]);
+                        self.tcp[ti].junk.fed(&buf[..n]);
                     }
                     Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
                     Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
@@ -398,6 +473,7 @@ impl Links {
             loop {
                 match self.tcp[ti].reader.read_any_raw_message::<MavMessage>() {
                     Ok(raw) => {
+                        self.counters.rx_bad += self.tcp[ti].junk.frame(raw_bytes(&raw));
                         if !self.admit(&raw) {
                             continue;
                         }
@@ -409,7 +485,10 @@ impl Links {
                             msg: decode(&raw),
                         });
                     }
-                    Err(mavlink::error::MessageReadError::Io(_)) => break,
+                    Err(mavlink::error::MessageReadError::Io(_)) => {
+                        self.counters.rx_bad += self.tcp[ti].junk.drained();
+                        break;
+                    }
                     Err(_) => self.counters.rx_bad += 1,
                 }
             }
@@ -467,6 +546,7 @@ impl Links {
             self.tcp.push(TcpPeer {
                 stream,
                 reader: mavlink::MavlinkReader::new(Feed::default()),
+                junk: StreamJunk::default(),
                 id,
                 open: true,
             });
@@ -695,6 +775,82 @@ mod tests {
     }
 
     #[test]
+    fn a_sender_of_junk_only_is_no_peer() {
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut links =
+            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let port = links.udp_local_addr(0).unwrap().port();
+        let junk = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut bad_crc = frame(&hb(), false);
+        let n = bad_crc.len();
+        bad_crc[n - 1] ^= 0x5a;
+        for d in [&b"\xfd\x09garbage"[..], &bad_crc, &[0xfe, 0x00]] {
+            junk.send_to(d, ("127.0.0.1", port)).unwrap();
+        }
+        let t0 = Instant::now();
+        while links.counters().rx_bad < 3 && t0.elapsed() < Duration::from_secs(2) {
+            links.poll(&mut Vec::new());
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert_eq!(links.counters().rx_bad, 3, "each junk datagram counted");
+        assert_eq!(links.peer_ids().len(), 1, "only the fixed peer");
+        links.broadcast(&hb());
+        junk.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let mut b = [0u8; 300];
+        assert!(junk.recv_from(&mut b).is_err(), "junk sender got telemetry");
+        // Its first valid frame makes it a peer.
+        junk.send_to(&frame(&hb(), false), ("127.0.0.1", port))
+            .unwrap();
+        let got = poll_until(&mut links, 1);
+        assert_eq!(got.len(), 1);
+        assert_eq!(links.peer_ids().len(), 2);
+    }
+
+    #[test]
+    fn tcp_counts_each_stretch_of_junk_once() {
+        let mut links = Links::open(&[], Some(0), 1, 1).unwrap();
+        let addr = links.tcp_local_addr().unwrap();
+        let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
+        let mut bad_crc = frame(&hb(), false);
+        let n = bad_crc.len();
+        bad_crc[n - 1] ^= 0x5a;
+        // 10 kB without a frame marker, and one with markers in it.
+        let garbage: Vec<u8> = (0..10_000u32).map(|i| (i * 37 % 127) as u8).collect();
+        let mut s = b"\xfd\x09garbage".to_vec(); // stretch 1
+        s.extend(frame(&hb(), false));
+        s.extend(&bad_crc); // stretch 2: a bad frame and a truncated one
+        s.extend(&frame(&hb(), true)[..5]);
+        s.extend(frame(&hb(), true));
+        s.extend(&garbage); // stretch 3, counted without a frame after it
+        c.write_all(&s).unwrap();
+        let mut got = Vec::new();
+        let t0 = Instant::now();
+        while (got.len() < 2 || links.counters().rx_bad < 3) && t0.elapsed() < Duration::from_secs(2)
+        {
+            links.poll(&mut got);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert_eq!(got.len(), 2, "the two heartbeats");
+        assert_eq!(links.counters().rx_bad, 3, "three stretches of junk");
+        // A frame ending the counted garbage stretch does not count it again;
+        // a frame split over two reads is no junk.
+        let f = frame(&hb(), false);
+        c.write_all(&f[..7]).unwrap();
+        links.poll(&mut got);
+        std::thread::sleep(Duration::from_millis(20));
+        links.poll(&mut got);
+        c.write_all(&f[7..]).unwrap();
+        let t0 = Instant::now();
+        while got.len() < 3 && t0.elapsed() < Duration::from_secs(2) {
+            links.poll(&mut got);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert_eq!(got.len(), 3);
+        assert_eq!(links.counters().rx_bad, 3);
+    }
+
+    #[test]
     fn tcp_reassembles_split_frames() {
         let mut links = Links::open(&[], Some(0), 1, 1).unwrap();
         let addr = links.tcp_local_addr().unwrap();
@@ -707,6 +863,7 @@ mod tests {
         let mut got2 = got;
         got2.extend(poll_until(&mut links, 1));
         assert_eq!(got2.len(), 1);
+        assert_eq!(links.counters().rx_bad, 0, "a split frame is no junk");
         links.send(got2[0].peer, &hb());
         c.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         let mut b = [0u8; 64];
