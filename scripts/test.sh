@@ -15,5 +15,5 @@ cargo build --release --locked -q
 target/release/autopilot repro > /dev/null
 target/release/autopilot fly mission/missions/table6-setpoint.toml --log-root target/smoke-logs > /dev/null
 # Ground-station tests in Python (pymavlink, tests/python) against the release vehicle.
-scripts/venv.sh && .venv/bin/pytest -q tests/python
+scripts/venv.sh && .venv/bin/pytest -q -n 2 tests/python
 echo "all tests passed"

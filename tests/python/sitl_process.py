@@ -9,10 +9,17 @@ checks (check_mavsdk.py, check_mavproxy.sh) share it.
     print(p.describe())   # command line, status, stderr tail
 
 Binary: env AUTOPILOT_BIN, default target/release/autopilot (sitl must sit beside it).
+
+Side by side (pytest-xdist workers, two pytest runs at once): `InstanceLease` takes a free
+instance number N >= 1 (an exclusive flock on a file in the temp directory, held until
+released, so no two live vehicles of this machine's tests share one: system id 1 + N),
+and `free_tcp_port()` a TCP port for `--tcp`, so nothing collides with instance 0's
+default ports (5760, 14550, 14540) that a developer's own vehicle uses.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import socket
@@ -32,6 +39,60 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def free_tcp_port() -> int:
+    """A TCP port nobody listens on now (bound to port 0, then released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+INSTANCE_LOCK_DIR = Path(tempfile.gettempdir()) / "qball-sitl-instances"
+MAX_INSTANCE = 200  # system id 1 + N must fit a byte; 201..254 left for people
+
+
+class InstanceLease:
+    """An instance number no other live test vehicle on this machine holds.
+
+    Instance N (1..MAX_INSTANCE) is taken by an exclusive, non-blocking flock on
+    INSTANCE_LOCK_DIR/N.lock; the kernel drops the lock when the holder exits, so a
+    killed test run leaks nothing. Instance 0 is never leased (a developer's default
+    vehicle). Different pytest-xdist workers start their search at different numbers
+    (PYTEST_XDIST_WORKER gwK -> 1 + 20 K) only to make the first try usually succeed.
+    """
+
+    def __init__(self):
+        INSTANCE_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+        try:
+            start = 1 + 20 * int(worker.removeprefix("gw"))
+        except ValueError:
+            start = 1
+        order = [1 + (start - 1 + k) % MAX_INSTANCE for k in range(MAX_INSTANCE)]
+        for n in order:
+            f = open(INSTANCE_LOCK_DIR / f"{n}.lock", "a+")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            f.seek(0)
+            f.truncate()
+            f.write(f"{os.getpid()}\n")
+            f.flush()
+            self.instance = n
+            self._file = f
+            return
+        raise RuntimeError(f"no free SITL instance in 1..{MAX_INSTANCE} (locks in {INSTANCE_LOCK_DIR})")
+
+    def release(self) -> None:
+        if self._file is not None:
+            try:
+                fcntl.flock(self._file, fcntl.LOCK_UN)
+            finally:
+                self._file.close()
+                self._file = None
+
+
 class SitlProcess:
     def __init__(
         self,
@@ -41,10 +102,13 @@ class SitlProcess:
         extra_args: tuple[str, ...] = (),
         binary: Optional[str] = None,
         log_root: Optional[str] = None,
+        tcp_port: Optional[int] = None,
     ):
+        """tcp_port: `--tcp PORT` (None: the vehicle's default, 5760 + 10 N)."""
         self.gcs_port = gcs_port
         self.speed = speed
         self.instance = instance
+        self.tcp_port = tcp_port
         self.extra_args = tuple(extra_args)
         self.binary = Path(binary or os.environ.get("AUTOPILOT_BIN") or DEFAULT_BIN)
         self._tmp = None
@@ -89,6 +153,8 @@ class SitlProcess:
                 cfg = self.log_root / "gcs-peer.toml"
                 cfg.write_text(f'[gcs]\nudp_out = ["127.0.0.1:{self.gcs_port}"]\n')
                 args = args[:1] + ["--config", str(cfg)] + args[1:]
+        if self.tcp_port is not None:
+            args += ["--tcp", str(self.tcp_port)]
         args += list(self.extra_args)
         self.cmdline = args
         out = open(self.stdout_path, "wb")

@@ -24,7 +24,7 @@ HOVER_HOLD_S = 3.0  # of vehicle time (LOCAL_POSITION_NED.time_boot_ms)
 def test_heartbeat(vehicle):
     hbs = [vehicle.wait_msg("HEARTBEAT", timeout=5) for _ in range(3)]
     for hb in hbs:
-        assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+        assert hb.get_srcSystem() == vehicle.sysid and hb.get_srcComponent() == 1  # 1 + instance
         assert hb.type == mavlink.MAV_TYPE_QUADROTOR
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
