@@ -42,6 +42,10 @@ pub struct Pilot {
     recovery_ticks: u64,
     /// The blind descent's speed integral, m/s².
     blind_trim_mps2: f64,
+    /// The controller's vertical trim in flight, low-passed, m/s².
+    hover_trim_mps2: f64,
+    /// The blind descent flew the last tick.
+    blind_active: bool,
 }
 
 impl Pilot {
@@ -54,6 +58,8 @@ impl Pilot {
             airframe: cfg.airframe,
             recovery_ticks: 0,
             blind_trim_mps2: 0.0,
+            hover_trim_mps2: 0.0,
+            blind_active: false,
         }
     }
 
@@ -131,12 +137,18 @@ impl Pilot {
         /// Integral gain of the descent speed, 1/s²: a time constant of ~2 s,
         /// slower than the proportional part (0.5 s) so the two do not fight.
         const K_I: f64 = 1.0;
+        if !self.blind_active {
+            self.blind_active = true;
+            self.blind_trim_mps2 = self.hover_trim_mps2.clamp(-2.0, 2.0);
+        }
         let estimate = self.estimator.state(time_us);
         let rotor_cmd_n = match estimate {
             Some(state) => {
                 let e = -v_down_mps.abs() - state.vel_mps.z;
-                if e.is_finite() && dt_s.is_finite() && dt_s > 0.0 {
-                    // Bounded to ±2 m/s²: a bad estimate cannot wind it up.
+                // Fine trim only near the target speed: a large error (the
+                // vehicle standing on the floor, or a bad estimate) must not
+                // wind the integral up and lift the vehicle again.
+                if e.is_finite() && e.abs() < 0.15 && dt_s.is_finite() && dt_s > 0.0 {
                     self.blind_trim_mps2 = (self.blind_trim_mps2 + K_I * e * dt_s).clamp(-2.0, 2.0);
                 }
                 let wrench = recovery::descent_wrench_trimmed(
@@ -175,6 +187,15 @@ impl Pilot {
                 let wrench = match self.controller.update(&state, sp, dt_s) {
                     Ok(out) => {
                         output = Some(out);
+                        // The vertical trim the controller flies with (its
+                        // integrators know the true mass and rotor tilts),
+                        // low-passed over ~1 s: the blind descent starts from it.
+                        let a = out.wrench.thrust_n * state.rot[(2, 2)] / self.airframe.mass_kg
+                            - qball::GRAVITY_MPS2;
+                        if a.is_finite() && dt_s > 0.0 && dt_s < 1.0 {
+                            self.hover_trim_mps2 += (a - self.hover_trim_mps2) * dt_s;
+                        }
+                        self.blind_active = false;
                         out.wrench
                     }
                     Err(_) => {

@@ -119,8 +119,13 @@ fn assert_soft_touchdown(g: &mut Gcs) {
     let dir = g.log_dir().expect("log dir");
     let speeds = touchdown_speeds(&dir);
     assert!(!speeds.is_empty(), "no touchdown in truth.csv");
-    let last = *speeds.last().unwrap_or(&f64::NAN);
-    assert!(last < TOUCHDOWN_MAX_MPS, "touchdown at {last:.3} m/s");
+    // Every contact after the flight counts (a bounce must be soft too).
+    let worst = speeds.iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst < TOUCHDOWN_MAX_MPS,
+        "touchdown at {worst:.3} m/s: {speeds:?}"
+    );
+    assert!(speeds.len() <= 3, "the vehicle hopped: {speeds:?}");
 }
 
 #[test]
