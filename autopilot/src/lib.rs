@@ -13,3 +13,29 @@ pub mod modes;
 pub mod params;
 pub mod pilot;
 pub mod sim;
+
+/// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of
+/// panicking: output is best-effort, the exit code still tells the result.
+#[macro_export]
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` with the same policy as [`out!`].
+#[macro_export]
+macro_rules! out_part {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// The process shell (MAVLink links, the ground-station side, the `sitl` child,
+/// signals, logs). A library module so fuzz targets and benchmarks reach the
+/// message handling; built only with the `shell` feature (the core stays free
+/// of `mavlink`).
+#[cfg(feature = "shell")]
+pub mod shell;

@@ -5,24 +5,7 @@
 //! two processes), `repro` (Tables 4 and 5 in one process), `fly-inprocess`,
 //! `margins`, `rgtc-sweep`, `config --print`.
 
-/// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of
-/// panicking: output is best-effort, the exit code still tells the result.
-macro_rules! out {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
-
-/// `print!` with the same policy as [`out!`].
-macro_rules! out_part {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stdout(), $($t)*);
-    }};
-}
-
-mod shell;
+use autopilot::{out, out_part, shell};
 
 use autopilot::analysis::margins::{margins, Margins};
 use autopilot::config::Config;

@@ -9,8 +9,8 @@
 use super::logs::AutopilotLog;
 use super::signals::Stop;
 use super::ShellError;
-use autopilot::control::VehicleState;
-use autopilot::pilot::{Pilot, PilotOutput};
+use crate::control::VehicleState;
+use crate::pilot::{Pilot, PilotOutput};
 use mavlink::dialects::common::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
 };
@@ -29,7 +29,7 @@ pub struct DriverCommand {
     /// Phase code for the log (see docs/logs.md).
     pub phase: f64,
     /// The mode the vehicle reports (HEARTBEAT custom_mode).
-    pub mode: autopilot::modes::FlightMode,
+    pub mode: crate::modes::FlightMode,
     pub done: bool,
     /// Fly the blind descent (motion capture lost) instead of the set-point.
     pub descend_blind: bool,
@@ -49,7 +49,7 @@ pub trait Driver {
     fn after_tick(&mut self, _t_us: u64, _cmd: &DriverCommand, _out: &PilotOutput) {}
     /// A changed autopilot configuration to apply before this tick's control
     /// update (a ground station tuned a gain): applied bumplessly.
-    fn take_config(&mut self) -> Option<autopilot::config::AutopilotConfig> {
+    fn take_config(&mut self) -> Option<crate::config::AutopilotConfig> {
         None
     }
 }
@@ -190,7 +190,7 @@ pub fn run(
         };
         prev_t_us = Some(t_us);
         let out = if cmd.armed && cmd.descend_blind {
-            pilot.control_blind_descent(t_us, autopilot::commander::BLIND_DESCENT_MPS, dt_s)
+            pilot.control_blind_descent(t_us, crate::commander::BLIND_DESCENT_MPS, dt_s)
         } else {
             pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
         };

@@ -4,8 +4,8 @@
 //! `numpy.genfromtxt(path, delimiter=",", names=True)` or `pandas.read_csv(path)`.
 //! Columns are documented in docs/logs.md.
 
-use autopilot::control::VehicleState;
-use autopilot::pilot::PilotOutput;
+use crate::control::VehicleState;
+use crate::pilot::PilotOutput;
 use mission::FlatOutput;
 use qball::Vec3;
 use simlink::csvlog::CsvLog;

@@ -7,12 +7,12 @@
 use super::gcs::telemetry::Snapshot;
 use super::gcs::{Gcs, Vehicle};
 use super::lockstep::{Driver, DriverCommand};
-use autopilot::battery::Battery;
-use autopilot::commander::Commander;
-use autopilot::config::AutopilotConfig;
-use autopilot::control::VehicleState;
-use autopilot::params::ParamTable;
-use autopilot::pilot::PilotOutput;
+use crate::battery::Battery;
+use crate::commander::Commander;
+use crate::config::AutopilotConfig;
+use crate::control::VehicleState;
+use crate::params::ParamTable;
+use crate::pilot::PilotOutput;
 use simlink::frames::GeoOrigin;
 
 /// The ground-station-driven vehicle.

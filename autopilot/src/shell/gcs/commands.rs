@@ -13,9 +13,9 @@
 use super::links::PeerId;
 use super::mission_frames::{self, FrameRef};
 use super::{Gcs, Vehicle};
-use autopilot::commander::{OffboardTarget, Refusal, Request};
-use autopilot::control::VehicleState;
-use autopilot::modes::FlightMode;
+use crate::commander::{OffboardTarget, Refusal, Request};
+use crate::control::VehicleState;
+use crate::modes::FlightMode;
 use mavlink::dialects::common::*;
 use mavlink::MavHeader;
 use mavlink::MessageData;
@@ -220,7 +220,7 @@ pub fn requested_messages(cmd: &CommandIn) -> Vec<Requested> {
         Some(MavCmd::MAV_CMD_REQUEST_MESSAGE) => {
             let id = p[0] as u32;
             if id == AVAILABLE_MODES_DATA::ID {
-                let n = autopilot::modes::ALL_MODES.len() as u8;
+                let n = crate::modes::ALL_MODES.len() as u8;
                 let index = p[1] as u8;
                 if index == 0 {
                     (1..=n).map(Requested::Mode).collect()
@@ -403,7 +403,7 @@ pub fn execute(
             match v.params.set("MPC_XY_CRUISE", speed) {
                 Ok(_) => {
                     v.commander
-                        .set_config(autopilot::commander::CommanderConfig::from_extra(
+                        .set_config(crate::commander::CommanderConfig::from_extra(
                             v.params.extra(),
                         ));
                     (MavResult::MAV_RESULT_ACCEPTED, None)
@@ -447,7 +447,7 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
     let reload = |v: &mut Vehicle| {
         *v.new_config = Some(v.params.config().autopilot.clone());
         v.commander
-            .set_config(autopilot::commander::CommanderConfig::from_extra(
+            .set_config(crate::commander::CommanderConfig::from_extra(
                 v.params.extra(),
             ));
     };
@@ -481,8 +481,8 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
             ),
         },
         2.0 => {
-            *v.params = autopilot::params::ParamTable::new(
-                autopilot::config::Config {
+            *v.params = crate::params::ParamTable::new(
+                crate::config::Config {
                     gcs: v.params.config().gcs.clone(),
                     link: v.params.config().link.clone(),
                     sim: v.params.config().sim.clone(),
@@ -543,7 +543,7 @@ pub fn offboard_target(
             let Some(e) = est else {
                 return Err("BODY_NED set-point ignored: no position estimate".into());
             };
-            let psi = autopilot::control::heading(&e.rot);
+            let psi = crate::control::heading(&e.rot);
             let (sn, cs) = psi.sin_cos();
             // Heading frame (x forward, y left, z up) → world: rotate by ψ.
             let rot = |v: [f64; 3]| {

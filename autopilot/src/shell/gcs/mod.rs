@@ -25,10 +25,10 @@ pub mod tlog;
 use self::links::{Decoded, Incoming, LinkSpec, Links, PeerId};
 use self::param_proto::{Ids, ParamEvent, ParamProtocol, Reply, TextIds, ALL_PEERS};
 use self::telemetry::{Schedule, Snapshot};
-use autopilot::commander::{Commander, CommanderConfig, Event, Severity};
-use autopilot::config::AutopilotConfig;
-use autopilot::control::VehicleState;
-use autopilot::params::ParamTable;
+use crate::commander::{Commander, CommanderConfig, Event, Severity};
+use crate::config::AutopilotConfig;
+use crate::control::VehicleState;
+use crate::params::ParamTable;
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
 use std::collections::HashMap;
@@ -362,7 +362,7 @@ impl Gcs {
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
-        let mut converted: Option<autopilot::commander::MissionPlan> = None;
+        let mut converted: Option<crate::commander::MissionPlan> = None;
         let mut validate =
             |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
                 if running {
@@ -388,7 +388,7 @@ impl Gcs {
                         format!("item {item}: outside the geofence: {why}"),
                     )
                 })?;
-                converted = Some(autopilot::commander::MissionPlan {
+                converted = Some(crate::commander::MissionPlan {
                     sequence: c.sequence,
                     leg_items: c.leg_items,
                     item_count: list.len() as u16,
@@ -516,7 +516,7 @@ impl Gcs {
     /// (REQUEST_MESSAGE): the commander's last output stands for this tick's.
     fn build_now(&self, id: u32, v: &Vehicle) -> Option<MavMessage> {
         let out = v.commander.last_output();
-        let battery = autopilot::battery::Battery::default();
+        let battery = crate::battery::Battery::default();
         let snap = Snapshot {
             t_us: v.t_us,
             est: v.est,

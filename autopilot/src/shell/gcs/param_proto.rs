@@ -28,7 +28,7 @@
 //!   [`ParamProtocol::DEFAULT_BURST`] per poll; a second PARAM_REQUEST_LIST
 //!   from the same peer restarts its list.
 
-use autopilot::params::{ParamDef, ParamError, ParamTable, ParamType};
+use crate::params::{ParamDef, ParamError, ParamTable, ParamType};
 use mavlink::dialects::common::{
     MavMessage, MavParamType, MavSeverity, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
     PARAM_VALUE_DATA, STATUSTEXT_DATA,
@@ -500,8 +500,8 @@ fn shown_id(id: &CharArray<16>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use autopilot::config::Config;
-    use autopilot::params::{definitions, ExtraParams};
+    use crate::config::Config;
+    use crate::params::{definitions, ExtraParams};
     use mavlink::dialects::common::PARAM_REQUEST_LIST_DATA;
 
     const IDS: Ids = Ids {

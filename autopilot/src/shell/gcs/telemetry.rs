@@ -6,10 +6,10 @@
 //! and velocities go world (x N, y W, z up) → NED, attitude body → FRD through
 //! `simlink::frames`, the only conversion code in the workspace.
 
-use autopilot::battery::Battery;
-use autopilot::commander::{CommanderOutput, LandedState};
-use autopilot::control::VehicleState;
-use autopilot::modes::FlightMode;
+use crate::battery::Battery;
+use crate::commander::{CommanderOutput, LandedState};
+use crate::control::VehicleState;
+use crate::modes::FlightMode;
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
 use mission::FlatOutput;
@@ -30,7 +30,7 @@ pub struct Snapshot<'a> {
     pub origin: &'a GeoOrigin,
     pub mission_seq: u16,
     pub mission_total: u16,
-    pub mission_state: autopilot::commander::MissionState,
+    pub mission_state: crate::commander::MissionState,
     pub mission_id: u32,
     /// The simulator link is up (sensors arriving).
     pub sim_link_ok: bool,
@@ -366,7 +366,7 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
         GLOBAL_POSITION_INT_DATA::ID => {
             let e = est?;
             let (lat, lon, alt) = s.origin.to_geodetic(&e.pos_m);
-            let yaw = frames::yaw_ned_from_heading(autopilot::control::heading(&e.rot));
+            let yaw = frames::yaw_ned_from_heading(crate::control::heading(&e.rot));
             let hdg = (yaw.to_degrees().rem_euclid(360.0) * 100.0) as u16;
             MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                 time_boot_ms: tb,
@@ -479,7 +479,7 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
         }
         VFR_HUD_DATA::ID => {
             let e = est?;
-            let yaw = frames::yaw_ned_from_heading(autopilot::control::heading(&e.rot));
+            let yaw = frames::yaw_ned_from_heading(crate::control::heading(&e.rot));
             let total: f64 = s.rotor_cmd_n.iter().sum();
             MavMessage::VFR_HUD(VFR_HUD_DATA {
                 airspeed: vel.xy().norm() as f32,
@@ -498,7 +498,7 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
                 s.mission_total
             },
             mission_state: {
-                use autopilot::commander::MissionState as M;
+                use crate::commander::MissionState as M;
                 match s.mission_state {
                     M::NoMission => MissionState::MISSION_STATE_NO_MISSION,
                     M::NotStarted => MissionState::MISSION_STATE_NOT_STARTED,
@@ -540,9 +540,9 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
     })
 }
 
-/// AVAILABLE_MODES for mode `index` (1-based) of [`autopilot::modes::ALL_MODES`].
+/// AVAILABLE_MODES for mode `index` (1-based) of [`crate::modes::ALL_MODES`].
 pub fn available_mode(index: u8) -> Option<MavMessage> {
-    let modes = autopilot::modes::ALL_MODES;
+    let modes = crate::modes::ALL_MODES;
     let m = *modes.get(usize::from(index).checked_sub(1)?)?;
     let mut props = MavModeProperty::empty();
     if matches!(
@@ -620,7 +620,7 @@ mod tests {
     #[test]
     fn available_modes_are_indexed_from_one() {
         assert!(available_mode(0).is_none());
-        let n = autopilot::modes::ALL_MODES.len() as u8;
+        let n = crate::modes::ALL_MODES.len() as u8;
         assert!(available_mode(n + 1).is_none());
         match available_mode(2) {
             Some(MavMessage::AVAILABLE_MODES(m)) => {
