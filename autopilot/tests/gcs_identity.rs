@@ -14,8 +14,12 @@ fn heartbeat_says_px4_quadrotor_in_posctl_standby() {
     assert_eq!(h.mavtype, MavType::MAV_TYPE_QUADROTOR);
     assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
     assert_eq!(h.custom_mode, 3 << 16, "POSCTL");
-    assert!(h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
-    assert!(!h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+    assert!(h
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
+    assert!(!h
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
     assert_eq!(h.system_status, MavState::MAV_STATE_STANDBY);
     assert_eq!(h.mavlink_version, 3);
 }
@@ -25,7 +29,15 @@ fn autopilot_version_on_request() {
     let mut g = Gcs::start("ver", VehicleOpts::default());
     let r = g.command(
         MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        [AUTOPILOT_VERSION_DATA::ID as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [
+            AUTOPILOT_VERSION_DATA::ID as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
     );
     assert_eq!(r, Some(MavResult::MAV_RESULT_ACCEPTED));
     let v = g

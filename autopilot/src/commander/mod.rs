@@ -1261,10 +1261,7 @@ impl Commander {
             return;
         }
         // Already acting on it, or landing / returning anyway.
-        if !out
-            || self.fence_breached
-            || matches!(self.mode, FlightMode::Land | FlightMode::Rtl)
-        {
+        if !out || self.fence_breached || matches!(self.mode, FlightMode::Land | FlightMode::Rtl) {
             return;
         }
         self.fence_breached = true;

@@ -826,7 +826,8 @@ mod tests {
         c.write_all(&s).unwrap();
         let mut got = Vec::new();
         let t0 = Instant::now();
-        while (got.len() < 2 || links.counters().rx_bad < 3) && t0.elapsed() < Duration::from_secs(2)
+        while (got.len() < 2 || links.counters().rx_bad < 3)
+            && t0.elapsed() < Duration::from_secs(2)
         {
             links.poll(&mut got);
             std::thread::sleep(Duration::from_millis(1));

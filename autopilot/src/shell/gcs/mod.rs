@@ -412,7 +412,8 @@ impl Gcs {
                     Ok(()) => {
                         // The protocol restarts its current item at 0; the
                         // commander's (the first flown item) is the truth.
-                        self.missions.set_current(v.commander.mission_current_item());
+                        self.missions
+                            .set_current(v.commander.mission_current_item());
                         self.log_event(v.t_us, &format!("MISSION uploaded, {n} items"))
                     }
                     Err(e) => self.log_event(v.t_us, &format!("MISSION refused: {}", e.text())),
