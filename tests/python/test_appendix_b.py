@@ -113,24 +113,23 @@ PREDICTION_TOL_M = 1e-6
 # sent at the tick of the change and tagged here with the newest time_boot_ms seen (50 Hz
 # streams), so within 2 stream periods.
 EVENT_TIME_TOL_S = 0.05
-# The stream's own pace is the script's, not the vehicle's: on a loaded machine a sleeping
+# The stream's pace is the script's, not the vehicle's: on a loaded machine a sleeping
 # Python thread wakes up to ~250 ms late (measured here with other builds running: 10 % of
-# 50 Hz wake-ups > 20 ms late), so these only catch a run that is not a real-time stream
-# any more: >= 95 % of the rows sent seen as the vehicle's set-point (each is it for ~10
-# control ticks, echoed every tick; two sent in one tick after a stall count once), <= 10 %
-# of the rows skipped (a late wake-up sends the row due now, not the stale ones; idle: 0),
-# and no gap at the vehicle reaching COM_OF_LOSS_T (0.5 s): the loss failsafe never began.
-# Tracking is bounded where the stream was at its rate: outside each gap of > 60 ms (3
-# periods) between rows at the vehicle and the 0.5 s after it (appendix_b.stall_windows:
-# the position loop's recovery from a stale set-point). At most half of the Track samples
-# may be left out so (idle machine: none); more means this machine could not run a 50 Hz
-# real-time script, and the failure says so rather than blaming the vehicle.
+# 50 Hz wake-ups > 20 ms late; with `pytest -n 2` on 2 cores, two real-time flights side by
+# side, gaps at the vehicle reached 450 ms and 9 % of the rows were skipped). A late
+# wake-up sends the row due now, not the stale ones. The tracking bounds above hold the
+# whole Track window, stalls included (worst measured so: 2.3 cm RMS, 5.3 cm max); the
+# figures outside the stalls (each gap > 60 ms between rows at the vehicle and the 0.5 s
+# after it, appendix_b.stall_windows) are reported beside. These only catch a run that was
+# no real-time stream any more: >= 90 % of the rows sent seen as the vehicle's set-point
+# (each is it for ~10 control ticks, echoed every tick; two sent in one tick after a stall
+# count once), <= 25 % skipped (idle machine: none), and no gap at the vehicle reaching
+# COM_OF_LOSS_T (0.5 s): the off-board loss failsafe never began.
 STALL_GAP_MS = 60.0
 STALL_SETTLE_S = 0.5
-STREAM_MAX_STALLED = 0.5
-STREAM_MIN_SEEN = 0.95
-STREAM_MAX_SKIPPED = 0.10
-STREAM_MAX_GAP_MS = 400.0
+STREAM_MIN_SEEN = 0.90
+STREAM_MAX_SKIPPED = 0.25
+STREAM_MAX_GAP_MS = 500.0
 PRESTREAM_S = 1.2  # >= 1 s before OFFBOARD (the requirement)
 
 
@@ -502,17 +501,13 @@ def test_offboard(shape, make_vehicle):
 
     # Tracking during Track: reference(t) - LOCAL_POSITION_NED (the definition), the
     # log's held set-point - truth, and reference - truth.
-    # Bounded: the samples where the stream was at its rate (outside stall_windows); the
-    # whole window is reported beside.
+    # Bounded over the whole Track window; the samples outside the stream's stalls are
+    # reported beside (`*_steady`).
     t0, t1 = ref.track_start_s, ref.end_s
     stalls = stall_windows(timing, STALL_GAP_MS, STALL_SETTLE_S)
     tb_tel, e_ref = reference_errors(log, ref, timing, t0, t1)
-    keep = outside(stalls, tb_tel)
-    tel_all, tel = rms_max(e_ref), rms_max(e_ref[keep])
-    c.check(tel_all["n"] >= 0.95 * (t1 - t0) * 50, f"{tel_all['n']} LOCAL_POSITION_NED in Track, expected ~{(t1 - t0) * 50:.0f}")
-    c.check(tel["n"] >= (1 - STREAM_MAX_STALLED) * tel_all["n"],
-            f"{tel_all['n'] - tel['n']} of {tel_all['n']} Track samples in stream stalls ({len(stalls)} gaps > "
-            f"{STALL_GAP_MS:g} ms): this machine did not let the script stream in real time")
+    tel, tel_steady = rms_max(e_ref), rms_max(e_ref[outside(stalls, tb_tel)])
+    c.check(tel["n"] >= 0.95 * (t1 - t0) * 50, f"{tel['n']} LOCAL_POSITION_NED in Track, expected ~{(t1 - t0) * 50:.0f}")
     c.check(tel["rms_m"] <= STREAM_TRACK_RMS_M, f"reference - LOCAL_POSITION_NED Track RMS {100 * tel['rms_m']:.2f} cm <= {100 * STREAM_TRACK_RMS_M:g}")
     c.check(tel["max_m"] <= STREAM_TRACK_MAX_M, f"reference - LOCAL_POSITION_NED Track max {100 * tel['max_m']:.2f} cm <= {100 * STREAM_TRACK_MAX_M:g}")
     # The vehicle's Track window: from the first track row to the last one's hold, which
@@ -522,7 +517,7 @@ def test_offboard(shape, make_vehicle):
     m = flight.window(tb0, tb1) & flight.armed
     lg = rms_max(flight.e[m])  # reported, not bounded: it measures the stream's pace as much as the tracking
     tb_log, e_log = log_reference_errors(flight, ref, timing, t0, t1)
-    rt_all, rt = rms_max(e_log), rms_max(e_log[outside(stalls, tb_log)])
+    rt, rt_steady = rms_max(e_log), rms_max(e_log[outside(stalls, tb_log)])
     c.check(rt["rms_m"] <= STREAM_TRACK_RMS_M, f"log reference - truth Track RMS {100 * rt['rms_m']:.2f} cm <= {100 * STREAM_TRACK_RMS_M:g}")
     c.check(rt["max_m"] <= STREAM_TRACK_MAX_M, f"log reference - truth Track max {100 * rt['max_m']:.2f} cm <= {100 * STREAM_TRACK_MAX_M:g}")
 
@@ -548,10 +543,10 @@ def test_offboard(shape, make_vehicle):
         "timeline": [(n, w - timeline[0][1], t) for n, w, t in timeline],
         "track_window_vehicle_s": [tb0, tb1],
         "reference_minus_local_position": tel,
-        "reference_minus_local_position_incl_stalls": tel_all,
+        "reference_minus_local_position_steady": tel_steady,
         "log_held_setpoint_minus_truth": lg,
         "log_reference_minus_truth": rt,
-        "log_reference_minus_truth_incl_stalls": rt_all,
+        "log_reference_minus_truth_steady": rt_steady,
         "stalls_vehicle_ms": stalls,
         "stream": {
             "rows": len(ref),
