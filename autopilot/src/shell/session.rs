@@ -304,7 +304,7 @@ impl Session<'_> {
             links: specs.clone(),
             tcp_port: Some(tcp_port),
             system_id: r.system_id,
-            log_dir: &r.log_dir,
+            log_dir: Some(&r.log_dir),
             param_file,
             origin,
             rate_mult: params.extra().telemetry_rate_mult,

@@ -414,37 +414,8 @@ impl Links {
                 // first admitted frame, not with junk: a spoofed source address
                 // sending garbage must neither receive streams nor push a real
                 // ground station out of the peer table.
-                let mut peer: Option<PeerId> = None;
-                let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
-                // A datagram holds whole frames: bytes left over are junk (a bad
-                // CRC, a truncated or garbage frame), counted once per datagram.
-                let mut used = 0usize;
-                loop {
-                    match reader.read_any_raw_message::<MavMessage>() {
-                        Ok(raw) => {
-                            used += raw_bytes(&raw).len();
-                            if !self.admit(&raw) {
-                                continue;
-                            }
-                            let peer = match peer {
-                                Some(p) => p,
-                                None => *peer.insert(self.udp_peer(li, from)),
-                            };
-                            self.counters.rx_msgs += 1;
-                            self.received.push(raw_bytes(&raw).to_vec());
-                            out.push(Incoming {
-                                peer,
-                                header: header_of(&raw),
-                                msg: decode(&raw),
-                            });
-                        }
-                        Err(mavlink::error::MessageReadError::Io(_)) => break,
-                        Err(_) => self.counters.rx_bad += 1,
-                    }
-                }
-                if used < n {
-                    self.counters.rx_bad += 1;
-                }
+                let datagram = buf[..n].to_vec();
+                self.ingest(&datagram, |links| links.udp_peer(li, from), out);
             }
         }
         self.accept_tcp();
@@ -494,6 +465,53 @@ impl Links {
             }
         }
         self.drop_closed_tcp();
+    }
+
+    /// One datagram's frames from `peer`, exactly as a socket's (the fuzz
+    /// target's entry).
+    pub fn ingest_datagram(&mut self, peer: PeerId, bytes: &[u8], out: &mut Vec<Incoming>) {
+        self.ingest(bytes, |_| peer, out);
+    }
+
+    /// A datagram's frames through the signing policy into `out`; `peer_of`
+    /// names the sender at its first admitted frame. A datagram holds whole
+    /// frames: bytes left over are junk (a bad CRC, a truncated or garbage
+    /// frame), counted once per datagram.
+    fn ingest(
+        &mut self,
+        bytes: &[u8],
+        mut peer_of: impl FnMut(&mut Self) -> PeerId,
+        out: &mut Vec<Incoming>,
+    ) {
+        let mut peer: Option<PeerId> = None;
+        let mut reader = mavlink::MavlinkReader::new(bytes);
+        let mut used = 0usize;
+        loop {
+            match reader.read_any_raw_message::<MavMessage>() {
+                Ok(raw) => {
+                    used += raw_bytes(&raw).len();
+                    if !self.admit(&raw) {
+                        continue;
+                    }
+                    let peer = match peer {
+                        Some(p) => p,
+                        None => *peer.insert(peer_of(self)),
+                    };
+                    self.counters.rx_msgs += 1;
+                    self.received.push(raw_bytes(&raw).to_vec());
+                    out.push(Incoming {
+                        peer,
+                        header: header_of(&raw),
+                        msg: decode(&raw),
+                    });
+                }
+                Err(mavlink::error::MessageReadError::Io(_)) => break,
+                Err(_) => self.counters.rx_bad += 1,
+            }
+        }
+        if used < bytes.len() {
+            self.counters.rx_bad += 1;
+        }
     }
 
     fn udp_peer(&mut self, li: usize, from: SocketAddr) -> PeerId {

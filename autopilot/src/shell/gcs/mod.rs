@@ -15,6 +15,7 @@
 #![allow(deprecated)]
 
 pub mod commands;
+pub mod fuzz;
 pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
@@ -30,7 +31,7 @@ use crate::config::AutopilotConfig;
 use crate::control::VehicleState;
 use crate::params::ParamTable;
 use mavlink::dialects::common::*;
-use mavlink::MessageData;
+use mavlink::{MavHeader, MessageData};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -41,8 +42,9 @@ pub struct GcsSetup<'a> {
     pub links: Vec<LinkSpec>,
     pub tcp_port: Option<u16>,
     pub system_id: u8,
-    /// The flight's log folder: `gcs.tlog` and `events.log` go there.
-    pub log_dir: &'a Path,
+    /// The flight's log folder: `gcs.tlog` and `events.log` go there (None:
+    /// no logs, for the fuzz target).
+    pub log_dir: Option<&'a Path>,
     /// PREFLIGHT_STORAGE reads and writes this file.
     pub param_file: PathBuf,
     pub origin: simlink::frames::GeoOrigin,
@@ -112,10 +114,11 @@ impl Gcs {
         };
         let mut links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
         links.set_signing_key(setup.signing.as_ref().map(|(k, _)| *k));
-        let events = std::fs::File::create(setup.log_dir.join("events.log"))
-            .ok()
+        let events = setup
+            .log_dir
+            .and_then(|d| std::fs::File::create(d.join("events.log")).ok())
             .map(std::io::BufWriter::new);
-        let tlog = tlog::Tlog::create(setup.log_dir).ok();
+        let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
         Ok(Self {
             links,
             ids,
@@ -173,6 +176,39 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.flush_replies();
+    }
+
+    /// One datagram's bytes from `peer`, handled as [`Gcs::handle_incoming`]
+    /// handles what the sockets bring (the fuzz target's entry).
+    pub fn handle_bytes(&mut self, peer: PeerId, bytes: &[u8], v: &mut Vehicle) {
+        let mut incoming = std::mem::take(&mut self.incoming);
+        incoming.clear();
+        self.links.ingest_datagram(peer, bytes, &mut incoming);
+        for m in &incoming {
+            self.schedule(m.peer);
+            self.dispatch(m, v);
+        }
+        self.incoming = incoming;
+        self.params.poll(v.params, &mut self.replies);
+        let now = self.wall_ms();
+        self.missions.poll(now, &mut self.replies);
+        self.flush_replies();
+    }
+
+    /// One decoded message from `peer` (the structured fuzz entry: every
+    /// handler reached without having to hit a CRC).
+    pub fn handle_message(
+        &mut self,
+        peer: PeerId,
+        header: MavHeader,
+        msg: Decoded,
+        v: &mut Vehicle,
+    ) {
+        let m = Incoming { peer, header, msg };
+        self.schedule(peer);
+        self.dispatch(&m, v);
+        self.params.poll(v.params, &mut self.replies);
         self.flush_replies();
     }
 
