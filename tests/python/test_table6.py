@@ -39,7 +39,7 @@ Timeline (section V and V-B; the paper's times for LARS in brackets):
     the LARS control design" [115 s]. From our tangent point (1.4, 0.5, z_d) that step is
     (-1, -0.5) m, and it makes LARS lose its attitude and flip (a vehicle bug: LARS flips on
     position steps towards -x of >= 0.6 m or -y of >= 0.8 m, also in-process; steps towards
-    +x/+y of 1.4 m are flown). test_table6_return_step flies exactly that step and is a
+    +x of 1.4 m and +y of 1 m are flown). test_table6_return_step flies exactly that step and is a
     strict xfail for LARS until the bug is fixed; the timeline tests return with
     DO_REPOSITION (the vehicle's smooth transfer) so that the landing stays covered;
  6. land: NAV_LAND, wait for ON_GROUND and the disarm.
@@ -353,9 +353,11 @@ def test_table6_rgtc(vehicles, request):
 
 BUG_RETURN_STEP = (
     "vehicle bug: LARS flips on a position step towards -x/-y (here (-1, -0.5) m from the "
-    "tangent point): tilt passes 35 deg within 0.25 s, rotors 1-2 saturate, the recovery cuts "
-    "the motors at ~85 deg; reproduced in-process (fly-inprocess, step transfer to a point 1 m "
-    "towards -x)"
+    "tangent point; from hover at 0.5 m, -x steps >= 0.6 m and -y steps >= 0.8 m flip, +x/+y "
+    "steps of 1.4 m / 1 m do not): the tilt passes 35 deg 0.25 s after the step, rotor 1 saturates at "
+    "6 N, the commanded torques grow to 13 N m, the recovery cuts the motors at ~85 deg; the "
+    "vehicle then lies upside down, still armed in OFFBOARD. Reproduced in-process "
+    "(fly-inprocess, a step transfer to a point 1 m towards -x)"
 )
 
 
