@@ -23,8 +23,10 @@ The module is importable (`Flight`) for tests: the same join and the same statis
 "commanded" is the set-point the autopilot flew at each control tick (sp_*), "flown" the
 simulator's true centre of mass; the two CSVs are joined on time_us (both 500 Hz). The
 tracking phase is phase 2 (mission files, AUTO.MISSION); an off-board flight (phase 6) has
-no track phase of its own, so --track T0:T1 (s of log time) gives its window; otherwise the
-off-board segment is used.
+no track phase of its own, so --track T0:T1 (s of log time) gives its window, or the track
+rows of --reference; otherwise the off-board segment is used. --reference (the streamed
+`autopilot reference` CSV) with --reference-t0 (the log time of its t = 0) makes the
+commanded path the continuous reference rather than the 50 Hz set-points as held.
 
 matplotlib with the Agg backend (no display needed).
 """
@@ -176,6 +178,7 @@ class Flight:
         self.on_ground = tr["on_ground"][it] > 0.5
         self.psi = np.arctan2(-self.r[:, 0, 1], self.r[:, 1, 1])
         self.reference_span: Optional[tuple[float, float]] = None
+        self.reference_track: Optional[tuple[float, float]] = None
         self.acc_d = self._numeric_acc()
         self._errors()
 
@@ -210,6 +213,10 @@ class Flight:
         self.acc_d = self.acc_d.copy()
         self.acc_d[m] = acc[i] + u * (acc[i + 1] - acc[i])
         self.reference_span = (float(t0_s + clock_ratio * tr[0]), float(t0_s + clock_ratio * tr[-1]))
+        if "phase" in ref and (ref["phase"] == "track").any():
+            t_track = tr[np.flatnonzero(ref["phase"] == "track")[0]]
+            end = min(t0_s + clock_ratio * tr[-1], float(self.t[m][-1]) if m.any() else np.inf)
+            self.reference_track = (float(t0_s + clock_ratio * t_track), float(end))
         self._ref_mask = m
         self._errors()
 
@@ -259,11 +266,15 @@ class Flight:
         return (self.t >= t0) & (self.t <= t1)
 
     def track_mask(self, track: Optional[tuple[float, float]] = None) -> np.ndarray:
+        """Track rows: the window given; else the reference's track part (use_reference);
+        else the off-board segment (phase 6) if the flight has one; else phase 2."""
+        if track is None:
+            track = self.reference_track
         if track is not None:
             return self.window(*track)
-        m = self.phase == 2
+        m = self.phase == 6
         if not m.any():
-            m = self.phase == 6
+            m = self.phase == 2
         return m
 
     def phase_stats(self) -> list[dict]:
