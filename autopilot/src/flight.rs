@@ -166,6 +166,10 @@ impl Flight {
     }
 }
 
+/// A touchdown faster than this is reported as a crash, m/s: twice the 0.5 m/s
+/// a landing must stay under (docs/failsafes.md), a fall from ~5 cm.
+pub const CRASH_SPEED_MPS: f64 = 1.0;
+
 /// Errors of one phase.
 #[derive(Debug, Clone, Serialize)]
 pub struct PhaseReport {
@@ -194,6 +198,8 @@ pub struct FlightReport {
     pub touchdown_m: Option<[f64; 3]>,
     /// Speed at the last floor contact, m/s (None if it never touched down).
     pub touchdown_speed_mps: Option<f64>,
+    /// The touchdown was faster than [`CRASH_SPEED_MPS`]: a crash, not a landing.
+    pub crashed: bool,
     pub recovery_ticks: u64,
     pub phases: Vec<PhaseReport>,
 }
@@ -258,12 +264,14 @@ impl Recorder {
                 }
             })
             .collect();
+        let crashed = touchdown_speed_mps.is_some_and(|v| v > CRASH_SPEED_MPS);
         FlightReport {
+            crashed,
             mission: mission.to_string(),
             controller: controller.to_string(),
             seed,
             sim_time_s: end_us as f64 * 1e-6,
-            completed,
+            completed: completed && !crashed,
             landing_error_m,
             landing_point_m: landing_point_m.map(|p| p.into()),
             touchdown_m: self.touchdown_m.map(|p| p.into()),
@@ -300,7 +308,9 @@ impl FlyOutput {
             r.mission,
             r.controller,
             r.seed,
-            if r.completed {
+            if r.crashed {
+                "CRASHED (touchdown faster than 1 m/s)"
+            } else if r.completed {
                 "landed, motors off"
             } else {
                 "DID NOT COMPLETE"

@@ -86,6 +86,12 @@ impl GcsLossAction {
     }
 }
 
+/// The crash detector's tilt, rad: 60°, far beyond the 35° the controllers
+/// command, so only a vehicle that lost its attitude gets there.
+pub const CRASH_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
+/// ... for this long, s (PX4's attitude-failure detector uses a similar delay).
+pub const CRASH_DWELL_S: f64 = 0.3;
+
 /// How far below the floor a mode's landing puts its last set-point, m
 /// (see `Commander::land_spec`).
 pub const LAND_BELOW_FLOOR_M: f64 = 0.1;
@@ -465,6 +471,11 @@ pub struct Commander {
     battery_remaining: f64,
     battery_warned: bool,
     battery_landing: bool,
+    /// Tilted past CRASH_TILT_RAD since (the crash detector), and whether it fired.
+    tilted_since_us: Option<u64>,
+    crashed: bool,
+    /// The last estimate's r33 (cos tilt), for the arming check.
+    last_r33: f64,
     /// Blind descent since (motion capture lost in flight), and since when the
     /// vertical speed estimate has been still (touchdown).
     blind_since_us: Option<u64>,
@@ -516,6 +527,9 @@ impl Commander {
             battery_landing: false,
             blind_since_us: None,
             blind_still_since_us: None,
+            tilted_since_us: None,
+            crashed: false,
+            last_r33: 1.0,
             events: Vec::new(),
             t_us: 0,
             last_output: CommanderOutput {
@@ -571,6 +585,34 @@ impl Commander {
     /// The mission item being flown (MISSION_CURRENT.seq).
     pub fn mission_current_item(&self) -> u16 {
         self.mission_current_item
+    }
+
+    /// The crash detector fired (cleared by the next successful arming).
+    pub fn crashed(&self) -> bool {
+        self.crashed
+    }
+
+    /// Tilted past [`CRASH_TILT_RAD`] for [`CRASH_DWELL_S`] while armed: the
+    /// attitude is lost (a flip, a rotor failure): motors off at once, as PX4's
+    /// failure detector does, rather than driving a vehicle lying on its back.
+    fn crash_check(&mut self, t_us: u64, e: &VehicleState) {
+        let r33 = e.rot[(2, 2)];
+        if !self.armed || !r33.is_finite() || r33 > CRASH_TILT_RAD.cos() {
+            self.tilted_since_us = None;
+            return;
+        }
+        let since = *self.tilted_since_us.get_or_insert(t_us);
+        if t_us.saturating_sub(since) as f64 * 1e-6 >= CRASH_DWELL_S {
+            self.tilted_since_us = None;
+            self.crashed = true;
+            let tilt = r33.clamp(-1.0, 1.0).acos().to_degrees();
+            self.events.push(text(
+                Severity::Critical,
+                format!("Crash detected (tilt {tilt:.0} deg): motors off"),
+            ));
+            self.disarm("Disarmed: crash");
+            self.mode = FlightMode::Posctl;
+        }
     }
 
     /// The mission's state (MISSION_CURRENT.mission_state).
@@ -744,6 +786,12 @@ impl Commander {
             return Ok(());
         }
         if !force {
+            if self.last_r33 < (20f64).to_radians().cos() {
+                return Err(Refusal::NotNow(format!(
+                    "Arming denied: not level (tilt {:.0} deg)",
+                    self.last_r33.clamp(-1.0, 1.0).acos().to_degrees()
+                )));
+            }
             if !healthy {
                 return Err(Refusal::NotNow(
                     "Arming denied: no position estimate (motion capture)".into(),
@@ -771,6 +819,7 @@ impl Commander {
             }
         }
         self.armed = true;
+        self.crashed = false;
         self.armed_on_ground_since_us = Some(t_us);
         // Home is where the vehicle is armed on the floor (PX4 sets it so):
         // the floor height for the land detector and the return point.
@@ -1068,6 +1117,8 @@ impl Commander {
                 landed,
             });
             self.last_yaw_rad = crate::control::heading(&e.rot);
+            self.last_r33 = e.rot[(2, 2)];
+            self.crash_check(t_us, e);
         }
         if !self.armed {
             let here = self.here();

@@ -4,6 +4,7 @@
 use super::*;
 use crate::control::VehicleState;
 use mission::{LandSpec, Leg, Sequence, TakeoffSpec, TransferSpec};
+use qball::Mat3;
 
 const DT_US: u64 = 2000;
 
@@ -573,4 +574,43 @@ fn motion_capture_loss_on_the_floor_is_not_a_descent() {
     assert!(!o.descend_blind);
     let r = s.c.request(s.t_us, Request::Arm { force: false }, false);
     assert!(matches!(r, Err(Refusal::NotNow(_))));
+}
+
+#[test]
+fn a_flipped_vehicle_is_disarmed_and_cannot_rearm() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    // On its back: the estimate says tilt 180°.
+    s.est.rot = qball::so3::exp(&Vec3::new(std::f64::consts::PI, 0.0, 0.0));
+    let t0 = s.t_us;
+    let mut o = s.step();
+    while o.armed && s.t_us - t0 < 1_000_000 {
+        // Hold the attitude: the ideal Sim only moves the position.
+        o = s.step();
+    }
+    assert!(!o.armed, "disarmed by the crash detector");
+    let dt = (s.t_us - t0) as f64 * 1e-6;
+    assert!(
+        (CRASH_DWELL_S..CRASH_DWELL_S + 0.05).contains(&dt),
+        "after {dt} s"
+    );
+    assert!(s.c.crashed());
+    assert!(s.texts().iter().any(|t| t.contains("Crash detected")));
+    let r = s.req(Request::Arm { force: false });
+    assert!(
+        matches!(r, Err(Refusal::NotNow(ref t)) if t.contains("not level")),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn a_brief_large_tilt_is_not_a_crash() {
+    let mut s = Sim::new();
+    fly_to_hover(&mut s);
+    s.est.rot = qball::so3::exp(&Vec3::new(1.2, 0.0, 0.0));
+    s.run_s(0.2);
+    s.est.rot = Mat3::identity();
+    let o = s.run_s(1.0);
+    assert!(o.armed);
+    assert!(!s.c.crashed());
 }

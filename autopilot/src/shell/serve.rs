@@ -101,6 +101,7 @@ impl Driver for ServeDriver {
             mission_state: self.commander.mission_state(),
             mission_id: self.gcs.mission_opaque_id(),
             sim_link_ok: true,
+            crashed: self.commander.crashed(),
             rx_bad: self.gcs.links().counters().rx_bad,
             rx_unsigned: self.gcs.unsigned_rejected(),
         };

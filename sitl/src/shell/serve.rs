@@ -131,6 +131,11 @@ fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
 }
 
 /// Serves one autopilot; returns the process exit code.
+/// How far behind wall time a paced simulation may fall before the pacing
+/// anchor moves (see the pacing in `run`): 50 ms, a few control periods of a
+/// ground station's stream.
+const PACE_SLACK: Duration = Duration::from_millis(50);
+
 /// Spin budget of a busy-polled read before backing off, at `--speed max`.
 const BUSY_POLL: std::time::Duration = std::time::Duration::from_micros(200);
 
@@ -368,6 +373,7 @@ fn run(
 ) -> End {
     let origin = GeoOrigin::default();
     let mut row = [0.0; VALUES];
+    let mut pace_anchor = Duration::ZERO;
     let mut out = stepper.start();
     if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
         return end;
@@ -437,10 +443,19 @@ fn run(
         out = stepper.advance(&cmd);
         counters.steps += 1;
         if let Speed::Factor(factor) = opts.speed {
-            let due = Duration::from_secs_f64(out.time_us as f64 * 1e-6 / factor);
+            // Pace simulation time at `factor` × wall time from an anchor. When
+            // the host stalls and the simulation falls more than PACE_SLACK
+            // behind, the anchor moves instead of the simulation racing to catch
+            // up: a burst would deliver seconds of simulated flight in a few
+            // milliseconds of wall time, and a ground station's real-time stream
+            // would look stalled to the vehicle (off-board loss).
+            let sim = Duration::from_secs_f64(out.time_us as f64 * 1e-6 / factor);
+            let due = pace_anchor + sim;
             let elapsed = wall_start.elapsed();
             if due > elapsed {
                 std::thread::sleep(due - elapsed);
+            } else if elapsed - due > PACE_SLACK {
+                pace_anchor += elapsed - due;
             }
         }
         if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {

@@ -173,6 +173,7 @@ impl FuzzVehicle {
             mission_state: self.commander.mission_state(),
             mission_id: self.gcs.mission_opaque_id(),
             sim_link_ok: true,
+            crashed: self.commander.crashed(),
             rx_bad: 0,
             rx_unsigned: 0,
         };

@@ -570,6 +570,7 @@ impl Gcs {
             mission_state: v.commander.mission_state(),
             mission_id: self.missions.opaque_id(),
             sim_link_ok: true,
+            crashed: v.commander.crashed(),
             rx_bad: self.links.counters().rx_bad,
             rx_unsigned: self.links.counters().rx_unsigned,
         };

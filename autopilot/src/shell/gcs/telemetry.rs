@@ -34,6 +34,8 @@ pub struct Snapshot<'a> {
     pub mission_id: u32,
     /// The simulator link is up (sensors arriving).
     pub sim_link_ok: bool,
+    /// The crash detector fired (HEARTBEAT EMERGENCY until the next arming).
+    pub crashed: bool,
     pub rx_bad: u64,
     /// Frames dropped by the signing policy (SYS_STATUS.errors_count1).
     pub rx_unsigned: u64,
@@ -212,7 +214,7 @@ fn sensors_bits(s: &Snapshot) -> (MavSysStatusSensor, MavSysStatusSensor) {
 
 /// HEARTBEAT.system_status: what is true now.
 pub fn system_status(s: &Snapshot) -> MavState {
-    if s.battery.remaining() <= 0.05 {
+    if s.battery.remaining() <= 0.05 || s.crashed {
         MavState::MAV_STATE_EMERGENCY
     } else if s.out.armed && !s.healthy {
         MavState::MAV_STATE_CRITICAL
@@ -393,9 +395,11 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
                 y: h.y as f32,
                 z: h.z as f32,
                 q: [cy as f32, 0.0, 0.0, sy as f32],
-                approach_x: f32::NAN,
-                approach_y: f32::NAN,
-                approach_z: f32::NAN,
+                // No approach vector (what PX4 sends): zeros, not NaN, so a
+                // client checking every field for NaN is not misled.
+                approach_x: 0.0,
+                approach_y: 0.0,
+                approach_z: 0.0,
                 time_usec: s.t_us,
             })
         }
