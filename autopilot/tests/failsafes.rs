@@ -343,3 +343,26 @@ fn geofence_breach_holds_then_lands() {
     wait_disarmed(&mut g, Duration::from_secs(30));
     assert_soft_touchdown(&mut g);
 }
+
+#[test]
+fn offboard_stream_loss_holds_then_lands_softly() {
+    let mut g = Gcs::start("fs-offboard", VehicleOpts::default());
+    take_off(&mut g, false);
+    let hold = common::Setpoint::position([0.3, 0.0, -1.0]);
+    g.stream(Duration::from_millis(1500), 10.0, |_| hold);
+    assert_eq!(g.set_mode(6, 0), Some(MavResult::MAV_RESULT_ACCEPTED));
+    g.stream(Duration::from_secs(3), 10.0, |_| hold);
+    // The stream stops: hold (AUTO.LOITER) after 0.5 s, land after 5 s more.
+    let held = g.wait_for(
+        Duration::from_secs(3),
+        |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == (4 << 16) | (3 << 24)),
+    );
+    assert!(held.is_some(), "no hold: {:?}", g.texts());
+    let landing = g.wait_for(
+        Duration::from_secs(8),
+        |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == (4 << 16) | (6 << 24)),
+    );
+    assert!(landing.is_some(), "no landing: {:?}", g.texts());
+    wait_disarmed(&mut g, Duration::from_secs(30));
+    assert_soft_touchdown(&mut g);
+}
