@@ -8,7 +8,15 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo build --locked -q -p sitl --no-default-features --lib
 cargo build --locked -q -p autopilot --no-default-features --lib
 # Unit, integration and two-process tests (they spawn the workspace's binaries).
-cargo test --workspace --locked
+# cargo-nextest (on the machine image) runs test binaries side by side: most
+# ground-station tests fly at real time and wait, so three at once roughly
+# halves the wall time on 2 cores; plain `cargo test` where it is missing.
+if command -v cargo-nextest >/dev/null 2>&1; then
+  cargo nextest run --workspace --locked --test-threads 3 --no-fail-fast --failure-output final
+  cargo test --workspace --locked --doc
+else
+  cargo test --workspace --locked
+fi
 # The reproduction must run end to end and no row may diverge (exit code 1 if one does),
 # and a release two-process flight must land (exit code 0).
 cargo build --release --locked -q
