@@ -1056,3 +1056,71 @@ pub fn documented_params() -> Vec<DocParam> {
         })
         .collect()
 }
+
+// ---------------------------------------------------------------------------
+// Raw frames and the exit line (hostile.rs, flood.rs).
+
+/// `msg` as a MAVLink 2 frame from a ground station (system 255, component
+/// 190, sequence 0).
+pub fn v2_frame(msg: &MavMessage) -> Vec<u8> {
+    let h = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut b = Vec::new();
+    mavlink::write_v2_msg(&mut b, h, msg).expect("encode v2");
+    b
+}
+
+/// A MAVLink 2 frame of `msg` with `bytes` written at payload offset `at`
+/// (the payload zero-extended first, trailing zeros trimmed again) and the CRC
+/// recomputed: a well-formed frame the common dialect cannot decode when the
+/// bytes are an enum value it does not know (a command or frame number).
+pub fn patched_v2(msg: &MavMessage, at: usize, bytes: &[u8]) -> Vec<u8> {
+    let f = v2_frame(msg);
+    let len = usize::from(f[1]);
+    let mut payload = f[10..10 + len].to_vec();
+    payload.resize(payload.len().max(at + bytes.len()), 0);
+    payload[at..at + bytes.len()].copy_from_slice(bytes);
+    let keep = payload.iter().rposition(|&b| b != 0).map_or(1, |i| i + 1);
+    payload.truncate(keep);
+    let mut out = f[..10].to_vec();
+    out[1] = payload.len() as u8;
+    out.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(&out[1..], MavMessage::extra_crc(msg.message_id()));
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+/// The line `autopilot sitl` prints on stderr when it stops: `autopilot: N
+/// control ticks, M over the 2.0 ms period (longest X µs); K ground-station
+/// frames dropped as malformed, S by the signing policy`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExitLine {
+    pub ticks: u64,
+    pub overruns: u64,
+    pub longest_us: u64,
+    pub malformed: u64,
+    pub unsigned: u64,
+}
+
+/// The exit line in `stderr`, if there is one.
+pub fn exit_line(stderr: &str) -> Option<ExitLine> {
+    let line = stderr.lines().find(|l| l.contains("control ticks"))?;
+    let n: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit() && c != '.')
+        .filter(|t| !t.is_empty() && !t.contains('.'))
+        .filter_map(|t| t.parse().ok())
+        .collect();
+    match n[..] {
+        [ticks, overruns, longest_us, malformed, unsigned] => Some(ExitLine {
+            ticks,
+            overruns,
+            longest_us,
+            malformed,
+            unsigned,
+        }),
+        _ => None,
+    }
+}

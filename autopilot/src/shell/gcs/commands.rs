@@ -32,8 +32,9 @@ pub struct CommandIn {
     /// The same, when the dialect knows it.
     pub cmd: Option<MavCmd>,
     pub params: [f32; 7],
-    /// COMMAND_INT's frame and integer x, y (None for COMMAND_LONG).
-    pub int_frame: Option<(MavFrame, i32, i32)>,
+    /// COMMAND_INT's frame (Err: a frame number the dialect does not know)
+    /// and integer x, y (None for COMMAND_LONG).
+    pub int_frame: Option<(Result<MavFrame, u8>, i32, i32)>,
     pub target_system: u8,
     pub target_component: u8,
     pub confirmation: u8,
@@ -68,7 +69,7 @@ impl CommandIn {
             params: [
                 c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
             ],
-            int_frame: Some((c.frame, c.x, c.y)),
+            int_frame: Some((Ok(c.frame), c.x, c.y)),
             target_system: c.target_system,
             target_component: c.target_component,
             confirmation: 0,
@@ -94,7 +95,10 @@ impl CommandIn {
 
     /// COMMAND_LONG (76) or COMMAND_INT (75) whose command number the common
     /// dialect does not know: read the fields from the (zero-extended) payload
-    /// so the command can still be answered UNSUPPORTED.
+    /// so the command can still be answered UNSUPPORTED. A COMMAND_INT whose
+    /// command the dialect knows came raw because of its frame: the frame is
+    /// kept as the unknown number, so a command that needs a position is
+    /// refused rather than read as a COMMAND_LONG.
     pub fn from_raw(msg_id: u32, payload: &[u8]) -> Option<Self> {
         let mut p = [0u8; 35];
         let n = payload.len().min(p.len());
@@ -112,16 +116,25 @@ impl CommandIn {
                 confirmation: p[32],
                 wants_ack: true,
             }),
-            75 => Some(Self {
-                command,
-                cmd: mav_cmd_of(command),
-                params: std::array::from_fn(|i| if i < 4 { f32_at(4 * i) } else { 0.0 }),
-                int_frame: None,
-                target_system: p[30],
-                target_component: p[31],
-                confirmation: 0,
-                wants_ack: true,
-            }),
+            75 => {
+                let i32_at = |o: usize| i32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
+                let (x, y) = (i32_at(16), i32_at(20));
+                Some(Self {
+                    command,
+                    cmd: mav_cmd_of(command),
+                    params: std::array::from_fn(|i| match i {
+                        0..=3 => f32_at(4 * i),
+                        4 => x as f32,
+                        5 => y as f32,
+                        _ => f32_at(24),
+                    }),
+                    int_frame: Some((Err(p[32]), x, y)),
+                    target_system: p[30],
+                    target_component: p[31],
+                    confirmation: 0,
+                    wants_ack: true,
+                })
+            }
             _ => None,
         }
     }
@@ -260,12 +273,33 @@ fn denied(text: String) -> (MavResult, Option<String>) {
     (MavResult::MAV_RESULT_DENIED, Some(text))
 }
 
+/// A float parameter that must hold an integer in `[lo, hi]` (a message id,
+/// a mode number, an index): the integer, or None for NaN, ±Inf, a fraction
+/// or a value out of range. (`as` would turn NaN and −1 into 0, and 259 into
+/// 255, silently naming something the sender did not.)
+fn integer_param(x: f32, lo: u32, hi: u32) -> Option<u32> {
+    let ok = x.is_finite() && x.fract() == 0.0 && x >= lo as f32 && x <= hi as f32;
+    ok.then_some(x as u32)
+}
+
+/// The largest MAVLink 2 message id (24 bits).
+const MAX_MESSAGE_ID: u32 = (1 << 24) - 1;
+
+/// Longest stream interval accepted, µs: what MESSAGE_INTERVAL's i32 can
+/// report (about 36 minutes). Longer, and infinite, intervals are garbage (and
+/// would overflow the schedule's clock arithmetic).
+const MAX_INTERVAL_US: f32 = i32::MAX as f32;
+
+/// Largest |yaw| of a DO_REPOSITION, degrees (the mission items' limit).
+const MAX_YAW_DEG: f32 = 360.0;
+
 /// A commanded position in the world frame (NaN components: keep), from
 /// COMMAND_INT's frame or COMMAND_LONG's degrees and metres AMSL.
 fn commanded_position(cmd: &CommandIn, r: &FrameRef) -> Result<[f64; 3], String> {
     let p = cmd.params;
     match cmd.int_frame {
         Some((frame, x, y)) => {
+            let frame = frame.map_err(|n| format!("frame {n} not supported"))?;
             let item = MISSION_ITEM_INT_DATA {
                 x,
                 y,
@@ -355,13 +389,22 @@ pub fn execute(
         MavCmd::MAV_CMD_NAV_LAND => request(v, Request::Land),
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => request(v, Request::ReturnToLaunch),
         MavCmd::MAV_CMD_DO_SET_MODE => {
-            let base = p[0] as u32;
+            let (Some(base), Some(main), Some(sub)) = (
+                integer_param(p[0], 0, 255),
+                integer_param(p[1], 0, 255),
+                integer_param(p[2], 0, 255),
+            ) else {
+                return denied(format!(
+                    "DO_SET_MODE: base {}, main {}, sub {} must be integers 0..255",
+                    p[0], p[1], p[2]
+                ));
+            };
             if base & 1 == 0 {
                 return denied(
                     "DO_SET_MODE: only custom modes (base mode flag CUSTOM_MODE_ENABLED)".into(),
                 );
             }
-            let custom = ((p[1] as u32 & 0xff) << 16) | ((p[2] as u32 & 0xff) << 24);
+            let custom = (main << 16) | (sub << 24);
             match FlightMode::from_custom_mode(custom) {
                 Some(m) => request(v, Request::SetMode(m)),
                 None => denied(format!(
@@ -383,6 +426,12 @@ pub fn execute(
             request(v, Request::MissionStart { first_item: first })
         }
         MavCmd::MAV_CMD_DO_REPOSITION => {
+            if !(p[3].is_nan() || p[3].abs() <= MAX_YAW_DEG) {
+                return denied(format!(
+                    "Reposition: yaw {} deg not in [-{MAX_YAW_DEG}, {MAX_YAW_DEG}] (NaN keeps it)",
+                    p[3]
+                ));
+            }
             let pos = match commanded_position(cmd, &frames) {
                 Ok(pos) => pos,
                 Err(why) => return denied(format!("Reposition: {why}")),
@@ -412,16 +461,43 @@ pub fn execute(
             }
         }
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-            let id = p[0] as u32;
+            let Some(id) = integer_param(p[0], 0, MAX_MESSAGE_ID) else {
+                return denied(format!(
+                    "SET_MESSAGE_INTERVAL: message id {} is no id",
+                    p[0]
+                ));
+            };
+            // −1 (any negative, as PX4) stops the stream, 0 is the default rate.
+            if !p[1].is_finite() || p[1] > MAX_INTERVAL_US {
+                return denied(format!(
+                    "SET_MESSAGE_INTERVAL: interval {} us not in [-1, {MAX_INTERVAL_US}]",
+                    p[1]
+                ));
+            }
             if gcs.set_interval(peer, id, f64::from(p[1])) {
                 (MavResult::MAV_RESULT_ACCEPTED, None)
             } else {
                 denied(format!("Message {id} cannot be streamed"))
             }
         }
-        MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => (MavResult::MAV_RESULT_ACCEPTED, None),
+        MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => match integer_param(p[0], 0, MAX_MESSAGE_ID) {
+            Some(_) => (MavResult::MAV_RESULT_ACCEPTED, None),
+            None => denied(format!(
+                "GET_MESSAGE_INTERVAL: message id {} is no id",
+                p[0]
+            )),
+        },
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
-            let id = p[0] as u32;
+            let Some(id) = integer_param(p[0], 0, MAX_MESSAGE_ID) else {
+                return denied(format!("REQUEST_MESSAGE: message id {} is no id", p[0]));
+            };
+            let modes = crate::modes::ALL_MODES.len() as u32;
+            if id == AVAILABLE_MODES_DATA::ID && integer_param(p[1], 0, modes).is_none() {
+                return denied(format!(
+                    "REQUEST_MESSAGE AVAILABLE_MODES: index {} not in 0..={modes}",
+                    p[1]
+                ));
+            }
             if super::telemetry::is_supported(id) || id == AVAILABLE_MODES_DATA::ID {
                 (MavResult::MAV_RESULT_ACCEPTED, None)
             } else {
@@ -504,7 +580,11 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
 /// MAV_FRAME_LOCAL_NED: as given. MAV_FRAME_BODY_NED (PX4's meaning):
 /// velocity and acceleration in the heading-aligned frame, position relative
 /// to the vehicle in that frame. Type-mask bits mark fields to ignore; a
-/// non-finite value in a field the mask keeps is ignored too.
+/// non-finite value in a field the mask keeps is ignored too. A finite value
+/// beyond the mission items' sanity limits (`mission::items::limits`: 1000 m,
+/// 20 m/s, 50 m/s², 100 rad, 20 rad/s) refuses the whole set-point: it is
+/// garbage (1e30, degrees for radians), and the commander's geofence check
+/// sees only complete positions, so a 1e30 x with y left out would be flown.
 pub fn offboard_target(
     s: &SET_POSITION_TARGET_LOCAL_NED_DATA,
     est: Option<&VehicleState>,
@@ -535,6 +615,23 @@ pub fn offboard_target(
     ];
     let yaw = pick(s.yaw, M::POSITION_TARGET_TYPEMASK_YAW_IGNORE);
     let yaw_rate = pick(s.yaw_rate, M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE);
+    {
+        use mission::items::limits::*;
+        let fields: [(&str, &[f64], f64, &str); 5] = [
+            ("position", &pos_ned, MAX_COORD_M, "m"),
+            ("velocity", &vel_ned, MAX_SPEED_MPS, "m/s"),
+            ("acceleration", &acc_ned, MAX_ACC_MPS2, "m/s²"),
+            ("yaw", &[yaw], MAX_ANGLE_RAD, "rad"),
+            ("yaw rate", &[yaw_rate], MAX_RATE_RADPS, "rad/s"),
+        ];
+        for (name, values, limit, unit) in fields {
+            if let Some(v) = values.iter().find(|v| v.abs() > limit) {
+                return Err(format!(
+                    "Set-point ignored: {name} {v:e} beyond ±{limit} {unit}"
+                ));
+            }
+        }
+    }
     // NED → world flips y and z, NaN-preserving.
     let world = |v: [f64; 3]| [v[0], -v[1], -v[2]];
     let (pos, vel, acc) = match s.coordinate_frame {
@@ -581,6 +678,171 @@ pub fn offboard_target(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A socket-free ground-station side and a vehicle on the floor,
+    /// disarmed, with a position estimate: `execute`'s answer to `cmd`.
+    fn answer(cmd: &CommandIn) -> MavResult {
+        let mut gcs = Gcs::open(&super::super::GcsSetup {
+            links: Vec::new(),
+            tcp_port: None,
+            system_id: 1,
+            log_dir: None,
+            param_file: std::env::temp_dir().join("qball-commands-test-params.txt"),
+            origin: Default::default(),
+            rate_mult: 1.0,
+            signing: None,
+        })
+        .expect("no sockets to open");
+        let mut commander = crate::commander::Commander::new(
+            crate::commander::CommanderConfig::default(),
+            qball::Vec3::zeros(),
+            0.0,
+        );
+        let mut params = crate::params::ParamTable::new(
+            crate::config::Config::default(),
+            crate::params::ExtraParams::default(),
+        );
+        let mut new_config = None;
+        let est = VehicleState::at_rest(qball::Vec3::zeros());
+        let mut v = Vehicle {
+            t_us: 1_000_000,
+            commander: &mut commander,
+            params: &mut params,
+            new_config: &mut new_config,
+            healthy: true,
+            est: Some(&est),
+        };
+        execute(&mut gcs, 0, cmd, &mut v).0
+    }
+
+    fn long(command: MavCmd, p: [f32; 7]) -> MavResult {
+        answer(&CommandIn::from_long(&COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        }))
+    }
+
+    #[test]
+    fn integer_params_take_integers_only() {
+        assert_eq!(integer_param(3.0, 0, 255), Some(3));
+        assert_eq!(integer_param(0.0, 0, 255), Some(0));
+        for bad in [f32::NAN, f32::INFINITY, -1.0, 3.5, 256.0, 1e30] {
+            assert_eq!(integer_param(bad, 0, 255), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn message_ids_and_intervals_must_be_numbers_that_fit() {
+        use MavCmd::*;
+        use MavResult::*;
+        let lpos = LOCAL_POSITION_NED_DATA::ID as f32;
+        let interval = |id: f32, us: f32| {
+            long(
+                MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id, us, 0.0, 0.0, 0.0, 0.0, 0.0],
+            )
+        };
+        assert_eq!(interval(lpos, 1e5), MAV_RESULT_ACCEPTED);
+        assert_eq!(interval(lpos, -1.0), MAV_RESULT_ACCEPTED, "off");
+        assert_eq!(interval(lpos, 0.0), MAV_RESULT_ACCEPTED, "default");
+        // An infinite or huge interval used to overflow the schedule's
+        // `t + interval` (a panic with overflow checks, every tick without).
+        for us in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, 3e9] {
+            assert_eq!(interval(lpos, us), MAV_RESULT_DENIED, "interval {us}");
+        }
+        // NaN and -1 used to become message 0 (HEARTBEAT), 30.5 message 30.
+        for id in [f32::NAN, -1.0, 30.5, 1e30] {
+            assert_eq!(interval(id, 1e5), MAV_RESULT_DENIED, "id {id}");
+            let r = long(MAV_CMD_REQUEST_MESSAGE, [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            assert_eq!(r, MAV_RESULT_DENIED, "REQUEST_MESSAGE {id}");
+            let r = long(
+                MAV_CMD_GET_MESSAGE_INTERVAL,
+                [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            );
+            assert_eq!(r, MAV_RESULT_DENIED, "GET_MESSAGE_INTERVAL {id}");
+        }
+        let r = long(
+            MAV_CMD_REQUEST_MESSAGE,
+            [99999.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(r, MAV_RESULT_UNSUPPORTED, "a real id we do not send");
+        let modes = AVAILABLE_MODES_DATA::ID as f32;
+        for (index, want) in [
+            (0.0, MAV_RESULT_ACCEPTED),
+            (7.0, MAV_RESULT_ACCEPTED),
+            (8.0, MAV_RESULT_DENIED),
+            (99.0, MAV_RESULT_DENIED),
+            (f32::NAN, MAV_RESULT_DENIED),
+        ] {
+            let r = long(
+                MAV_CMD_REQUEST_MESSAGE,
+                [modes, index, 0.0, 0.0, 0.0, 0.0, 0.0],
+            );
+            assert_eq!(r, want, "AVAILABLE_MODES index {index}");
+        }
+    }
+
+    #[test]
+    fn mode_numbers_are_not_truncated() {
+        use MavResult::*;
+        let mode = |p: [f32; 3]| {
+            long(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [p[0], p[1], p[2], 0.0, 0.0, 0.0, 0.0],
+            )
+        };
+        assert_eq!(mode([1.0, 4.0, 3.0]), MAV_RESULT_ACCEPTED, "AUTO.LOITER");
+        // 259 & 0xff is POSCTL's 3, 3.5 as u32 is 3, 262 & 0xff LAND's 6.
+        for p in [
+            [1.0, 259.0, 0.0],
+            [1.0, 3.5, 0.0],
+            [1.0, 4.0, 262.0],
+            [257.0, 3.0, 0.0],
+        ] {
+            assert_eq!(mode(p), MAV_RESULT_DENIED, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn reposition_yaw_and_unknown_frames_are_refused() {
+        use MavResult::*;
+        let nan = f32::NAN;
+        let r = long(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            [nan, 0.0, 0.0, 1e30, nan, nan, nan],
+        );
+        assert_eq!(r, MAV_RESULT_DENIED, "yaw 1e30 deg");
+        let r = long(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            [nan, 0.0, 0.0, 90.0, nan, nan, nan],
+        );
+        assert_eq!(
+            r, MAV_RESULT_TEMPORARILY_REJECTED,
+            "a good one, on the floor"
+        );
+        // COMMAND_INT DO_REPOSITION with frame 77: the dialect cannot decode
+        // it, so it comes raw; it used to be read as a COMMAND_LONG with
+        // zeros for the position.
+        let mut p = vec![0u8; 35];
+        p[24..28].copy_from_slice(&(-1.0f32).to_le_bytes());
+        p[28..30].copy_from_slice(&(MavCmd::MAV_CMD_DO_REPOSITION as u16).to_le_bytes());
+        p[30] = 1;
+        p[31] = 1;
+        p[32] = 77;
+        let c = CommandIn::from_raw(75, &p).unwrap();
+        assert_eq!(c.int_frame, Some((Err(77), 0, 0)));
+        assert_eq!(c.params[6], -1.0, "z read");
+        assert_eq!(answer(&c), MAV_RESULT_DENIED);
+    }
 
     fn sp(mask: u16, frame: MavFrame) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
         SET_POSITION_TARGET_LOCAL_NED_DATA {
@@ -651,6 +913,45 @@ mod tests {
         assert!((t.pos_m[0] - 1.0).abs() < 1e-9 && (t.pos_m[1] - 2.0).abs() < 1e-9);
         assert!(t.vel_mps[0].abs() < 1e-9 && (t.vel_mps[1] - 0.5).abs() < 1e-7);
         assert!(offboard_target(&s, None).is_err(), "needs an estimate");
+    }
+
+    #[test]
+    fn garbage_values_refuse_the_set_point() {
+        let f = MavFrame::MAV_FRAME_LOCAL_NED;
+        let ok = sp(0, f);
+        assert!(offboard_target(&ok, None).is_ok());
+        // 1e30 in x with y left out bypassed the geofence (only complete
+        // positions are checked) and was flown.
+        let mut s = sp(0, f);
+        s.x = 1e30;
+        s.y = f32::NAN;
+        assert!(offboard_target(&s, None).is_err(), "x 1e30");
+        let bad: [fn(&mut SET_POSITION_TARGET_LOCAL_NED_DATA); 6] = [
+            |s| s.z = -1001.0,
+            |s| s.vx = 1e30,
+            |s| s.vz = -21.0,
+            |s| s.afy = 51.0,
+            |s| s.yaw = 1e30,
+            |s| s.yaw_rate = -21.0,
+        ];
+        for (i, b) in bad.iter().enumerate() {
+            let mut s = sp(0, f);
+            b(&mut s);
+            assert!(offboard_target(&s, None).is_err(), "case {i}: {s:?}");
+        }
+        // Masked out, a garbage value is not looked at; a non-finite one is
+        // left out, as before.
+        let mut s = sp(type_mask_velocity_ignored(), f);
+        s.vx = 1e30;
+        assert!(offboard_target(&s, None).is_ok());
+        let mut s = sp(0, f);
+        s.vx = f32::INFINITY;
+        assert!(offboard_target(&s, None).unwrap().vel_mps[0].is_nan());
+    }
+
+    /// Velocity bits 3..5 set: velocity ignored.
+    fn type_mask_velocity_ignored() -> u16 {
+        0b111 << 3
     }
 
     #[test]
