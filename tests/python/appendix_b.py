@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import select
 import socket
 import subprocess
 import sys
@@ -190,6 +191,7 @@ class MessageLog:
         self.bad_data = 0
         self.tb_ms: Optional[int] = None
         self.modes: list[tuple[float, Optional[int], str, bool]] = []  # (wall, tb, mode, armed) changes
+        self.listeners: list[Callable[[int], None]] = []  # called with each time_boot_ms not older
         # A larger receive buffer (4 MB where net.core.rmem_max allows): a test process
         # descheduled for a moment on a loaded machine then loses nothing (the default
         # ~200 kB holds about 0.4 s of this vehicle's telemetry at --speed 1).
@@ -216,8 +218,10 @@ class MessageLog:
         if m.get_srcSystem() != self.v.sysid:
             return
         tb = getattr(m, "time_boot_ms", None)
-        if tb is not None:
+        if tb is not None and (self.tb_ms is None or tb >= self.tb_ms):
             self.tb_ms = tb
+            for f in list(self.listeners):
+                f(tb)
         wall = time.monotonic()
         for f in m.get_fieldnames():
             for x in _floats(getattr(m, f)):
@@ -414,29 +418,48 @@ def upload_mission(v: Vehicle, items: list[dict], timeout: float = 10.0) -> tupl
 # ---- off-board stream -------------------------------------------------------------------
 
 
-class Streamer(threading.Thread):
+class Streamer:
     """SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED, type_mask 0: position, velocity,
-    acceleration, yaw and yaw rate all given) at `rate_hz` of wall time on a fixed grid.
+    acceleration, yaw and yaw rate all given), one row of the reference every 1/rate_hz.
 
     Until go(): row 0 repeated (the pre-stream that lets OFFBOARD be entered). After go():
-    row i at go-time + i / rate_hz; then `done` is set and the stream stops. A real-time
-    stream: when the thread wakes late (a loaded machine descheduled it) it sends the row
-    due now and skips the stale ones rather than bursting them (`skipped` counts them), so
-    what the vehicle gets is always the reference of the present."""
+    row i at go + i / rate_hz; then `done` is set and the stream stops. Whenever it is late
+    it sends the row due now and skips the stale ones rather than bursting them (`skipped`
+    counts them), so the vehicle always gets the reference of the present.
 
-    def __init__(self, v: Vehicle, ref: Reference, rate_hz: float = 50.0):
-        super().__init__(daemon=True)
-        self.v, self.ref, self.period = v, ref, 1.0 / rate_hz
+    clock "vehicle" (default): the grid is the vehicle's simulation time, the newest
+    time_boot_ms of the telemetry (POSITION_TARGET_LOCAL_NED every tick: 2 ms steps), and
+    the rows go out from the MessageLog hook as that time passes each grid instant, so
+    they are served while the test receives (every wait here does). At --speed 1 this is
+    50 Hz of real time for as long as the host keeps real time; when the host stalls, the
+    vehicle's simulation time stops with it (sitl drops the backlog instead of catching
+    up), and a wall-clock stream would then run ahead of the vehicle.
+    clock "wall": a thread on time.monotonic(), the way a script flying a real vehicle
+    streams; its grid drifts from the vehicle's by the time the host stalls lose."""
+
+    def __init__(self, v: Vehicle, ref: Reference, log: "MessageLog", rate_hz: float = 50.0, clock: str = "vehicle"):
+        if clock not in ("vehicle", "wall"):
+            raise ValueError(f"clock must be 'vehicle' or 'wall', not {clock!r}")
+        self.v, self.ref, self.log, self.clock = v, ref, log, clock
+        self.period = 1.0 / rate_hz
+        self.period_ms = 1000.0 / rate_hz
         self.started_wall: Optional[float] = None
         self.go_wall: Optional[float] = None
-        self.sent_wall = np.full(len(ref), np.nan)  # wall time each row went out (after go)
+        self.go_tb: Optional[int] = None
+        self.sent_wall = np.full(len(ref), np.nan)  # when each row went out (after go), wall
+        self.sent_tb = np.full(len(ref), np.nan)  # ... and the vehicle's time then, ms
         self.late_s: list[float] = []  # how late each send was against its grid instant
         self.prestream_sent = 0
         self.skipped = 0
         self.done = threading.Event()
+        self.error: Optional[BaseException] = None
         self._go = threading.Event()
         self._stop = threading.Event()
-        self.error: Optional[BaseException] = None
+        self._thread: Optional[threading.Thread] = None
+        self._next_tb: Optional[float] = None
+        self._i = 0
+
+    # ---- common -----------------------------------------------------------------------
 
     def _send(self, i: int) -> None:
         r = self.ref
@@ -455,15 +478,67 @@ class Streamer(threading.Thread):
             float(r.yaw_rate[i]),
         )
 
+    def start(self) -> None:
+        self.started_wall = time.monotonic()
+        if self.clock == "wall":
+            self._thread = threading.Thread(target=self._run_wall, daemon=True)
+            self._thread.start()
+        else:
+            self.log.listeners.append(self._on_time)
+            if self.log.tb_ms is not None:
+                self._on_time(self.log.tb_ms)
+
     def go(self) -> None:
+        self.go_wall = time.monotonic()
+        self.go_tb = self.log.tb_ms
         self._go.set()
 
     def stop(self) -> None:
         self._stop.set()
+        if self._on_time in self.log.listeners:
+            self.log.listeners.remove(self._on_time)
 
-    def run(self) -> None:
+    # ---- on the vehicle's clock (from the message hook) ----------------------------------
+
+    def _on_time(self, tb: int) -> None:
+        if self._stop.is_set() or self.done.is_set():
+            return
         try:
-            self.started_wall = time.monotonic()
+            # A backlog (this process was descheduled while the vehicle ran on): serve at
+            # its newest message, skipping the rows it passed, instead of a burst of them.
+            port = getattr(self.v.master, "port", None)
+            if port is not None and select.select([port], [], [], 0)[0]:
+                return
+            if not self._go.is_set():
+                if self._next_tb is None or tb >= self._next_tb:
+                    self._send(0)
+                    self.prestream_sent += 1
+                    self._next_tb = tb + self.period_ms
+                return
+            n, t0 = len(self.ref), self.go_tb
+            due = t0 + self._i * self.period_ms
+            if tb < due:
+                return
+            newest = min(n - 1, int((tb - t0) / self.period_ms))
+            if newest > self._i:
+                self.skipped += newest - self._i
+                self._i = newest
+                due = t0 + self._i * self.period_ms
+            self.late_s.append((tb - due) / 1000.0)
+            self._send(self._i)
+            self.sent_wall[self._i] = time.monotonic()
+            self.sent_tb[self._i] = tb
+            self._i += 1
+            if self._i >= n:
+                self.done.set()
+        except BaseException as e:  # noqa: BLE001 - reported by the test
+            self.error = e
+            self.done.set()
+
+    # ---- on the wall clock (a thread) ------------------------------------------------------
+
+    def _run_wall(self) -> None:
+        try:
             nxt = self.started_wall
             while not self._go.is_set():
                 if self._stop.is_set():
@@ -472,7 +547,7 @@ class Streamer(threading.Thread):
                 self.prestream_sent += 1
                 nxt += self.period
                 self._go.wait(max(0.0, nxt - time.monotonic()))
-            self.go_wall = t0 = time.monotonic()
+            t0 = self.go_wall
             n, i = len(self.ref), 0
             while i < n:
                 if self._stop.is_set():
@@ -490,6 +565,7 @@ class Streamer(threading.Thread):
                 self.late_s.append(now - due)
                 self._send(i)
                 self.sent_wall[i] = now
+                self.sent_tb[i] = self.log.tb_ms if self.log.tb_ms is not None else np.nan
                 i += 1
             self.done.set()
         except BaseException as e:  # noqa: BLE001 - reported by the test

@@ -10,9 +10,9 @@ Each shape flies twice:
 (a) test_mission_*: uploaded with the MAVLink mission protocol (the items of `autopilot
     mission-items`), AUTO.MISSION, arm; simulated at MISSION_SPEED x real time.
 (b) test_offboard_*: NAV_TAKEOFF to the file's height, then SET_POSITION_TARGET_LOCAL_NED
-    at 50 Hz of wall time, real time (--speed 1), every row of `autopilot reference` with
-    its feed-forward (velocity, acceleration, yaw, yaw rate), the first row streamed
-    PRESTREAM_S before OFFBOARD; then AUTO.LAND.
+    at 50 Hz, real time (--speed 1; the stream on the vehicle's clock, AB_STREAM_CLOCK),
+    every row of `autopilot reference` with its feed-forward (velocity, acceleration, yaw,
+    yaw rate), the first row streamed PRESTREAM_S before OFFBOARD; then AUTO.LAND.
 And the Lissajous once more by mission with RGTC (CTRL_TYPE = 1 before arming): the paper's
 persistent offset of the comparison controller (test_mission_rgtc_lissajous).
 
@@ -69,6 +69,12 @@ from vehicle import NAN, Vehicle, mavlink, result_name
 SHAPES = ["horizontal-circle", "vertical-circle", "lissajous"]
 
 MISSION_SPEED = os.environ.get("AB_MISSION_SPEED", "8")
+# The off-board stream's clock (appendix_b.Streamer): "vehicle" (50 Hz of the vehicle's
+# simulation time, at --speed 1 real time) or "wall" (time.monotonic(), as a script flying
+# a real vehicle). On a host that stalls, sitl's simulation time falls behind the wall
+# clock (it drops the backlog rather than bursting), so a wall-clock stream runs ahead of
+# the vehicle: 4-9 % on the machine these bounds come from, which doubles the error.
+STREAM_CLOCK = os.environ.get("AB_STREAM_CLOCK", "vehicle")
 ARTIFACTS = Path(os.environ.get("ARTIFACTS_DIR") or REPO / "target" / "artifacts" / "appendix-b")
 
 # ---- bounds -------------------------------------------------------------------------------
@@ -113,18 +119,19 @@ PREDICTION_TOL_M = 1e-6
 # sent at the tick of the change and tagged here with the newest time_boot_ms seen (50 Hz
 # streams), so within 2 stream periods.
 EVENT_TIME_TOL_S = 0.05
-# The stream's pace is the script's, not the vehicle's: on a loaded machine a sleeping
-# Python thread wakes up to ~250 ms late (measured here with other builds running: 10 % of
-# 50 Hz wake-ups > 20 ms late; with `pytest -n 2` on 2 cores, two real-time flights side by
-# side, gaps at the vehicle reached 450 ms and 9 % of the rows were skipped). A late
-# wake-up sends the row due now, not the stale ones. The tracking bounds above hold the
-# whole Track window, stalls included (worst measured so: 2.3 cm RMS, 5.3 cm max); the
-# figures outside the stalls (each gap > 60 ms between rows at the vehicle and the 0.5 s
-# after it, appendix_b.stall_windows) are reported beside. These only catch a run that was
-# no real-time stream any more: >= 90 % of the rows sent seen as the vehicle's set-point
-# (each is it for ~10 control ticks, echoed every tick; two sent in one tick after a stall
-# count once), <= 25 % skipped (idle machine: none), and no gap at the vehicle reaching
-# COM_OF_LOSS_T (0.5 s): the off-board loss failsafe never began.
+# The stream's pace is the script's, not the vehicle's. On a loaded machine this process
+# is descheduled for up to ~250 ms now and then (measured here with other builds running:
+# 10 % of 50 Hz wake-ups > 20 ms late), and while it is, the vehicle gets no row; it then
+# serves the newest row due and skips the stale ones (Streamer). The tracking bounds above
+# hold the whole Track window, stalls included; the figures outside the stalls (each gap
+# > 60 ms between rows at the vehicle and the 0.5 s after it, appendix_b.stall_windows) are
+# reported beside. These only catch a run that was no real-time stream any more: >= 90 % of
+# the rows sent seen as the vehicle's set-point (each is it for ~10 control ticks, echoed
+# every tick; two sent in one tick after a stall count once), <= 25 % skipped (idle
+# machine: none), no gap at the vehicle reaching COM_OF_LOSS_T (0.5 s: the off-board loss
+# failsafe never began), and the rows at the vehicle on the stream's grid (clock ratio 1 +-
+# 1 %; with AB_STREAM_CLOCK=wall this is what a host stall breaks, as sitl's simulation
+# time then falls behind the wall clock).
 STALL_GAP_MS = 60.0
 STALL_SETTLE_S = 0.5
 STREAM_MIN_SEEN = 0.90
@@ -424,7 +431,7 @@ def test_offboard(shape, make_vehicle):
     )
     mark("hover")
     row0_off = float(np.linalg.norm(ref.pos[0] - hover_ned))
-    streamer = Streamer(v, ref)
+    streamer = Streamer(v, ref, log, clock=STREAM_CLOCK)
     streamer.start()
     mark("prestream")
     end = time.monotonic() + PRESTREAM_S
@@ -469,9 +476,11 @@ def test_offboard(shape, make_vehicle):
         f"timeline in the vehicle's time: {list(zip(names, tbs))}",
     )
     pre = dict((n, w) for n, w, _ in timeline)
+    pre_tb = dict((n, t) for n, _, t in timeline)
     c.check(
-        pre["offboard accepted"] - pre["prestream"] >= 1.0,
-        f"first row streamed {pre['offboard accepted'] - pre['prestream']:.2f} s (>= 1 s) before OFFBOARD",
+        pre["offboard accepted"] - pre["prestream"] >= 1.0 and pre_tb["offboard accepted"] - pre_tb["prestream"] >= 1000,
+        f"first row streamed {pre['offboard accepted'] - pre['prestream']:.2f} s of wall time, "
+        f"{(pre_tb['offboard accepted'] - pre_tb['prestream']) / 1000:.2f} s of the vehicle's (>= 1 s) before OFFBOARD",
     )
     c.check(row0_off < 0.01, f"first reference row {row0_off * 100:.2f} cm from the take-off hover point")
     # Modes between arming and disarming: take-off, hold, off-board, land, nothing else
@@ -496,7 +505,7 @@ def test_offboard(shape, make_vehicle):
     c.check(timing.seen >= STREAM_MIN_SEEN * sent, f"{timing.seen} of the {sent} rows sent reached the vehicle")
     c.check(streamer.skipped <= STREAM_MAX_SKIPPED * len(ref),
             f"{streamer.skipped} of {len(ref)} rows skipped (the stream thread woke late)")
-    c.check(timing.max_gap_ms <= STREAM_MAX_GAP_MS, f"largest gap between rows at the vehicle {timing.max_gap_ms:.0f} ms")
+    c.check(timing.max_gap_ms < STREAM_MAX_GAP_MS, f"largest gap between rows at the vehicle {timing.max_gap_ms:.0f} ms")
     c.check(abs(timing.b - 1) < 0.01, f"stream/vehicle clock ratio {timing.b:.4f} (speed 1)")
 
     # Tracking during Track: reference(t) - LOCAL_POSITION_NED (the definition), the
@@ -549,6 +558,10 @@ def test_offboard(shape, make_vehicle):
         "log_reference_minus_truth_steady": rt_steady,
         "stalls_vehicle_ms": stalls,
         "stream": {
+            "clock": STREAM_CLOCK,
+            # The vehicle's simulation time over wall time, arming to disarming (1 = the
+            # host kept real time; less: sitl dropped the time of host stalls).
+            "sim_over_wall": (tbs[-1] - tbs[0]) / 1000 / (walls[-1] - walls[0]),
             "rows": len(ref),
             "seen": timing.seen,
             "max_gap_ms": timing.max_gap_ms,
