@@ -24,7 +24,7 @@ failure lists every one that failed (appendix_b.Checks).
 
 Figures (tools/plot_flight.py) and each flight's measured figures (summary.json) go to
 ARTIFACTS_DIR (default target/artifacts/appendix-b/), one folder per flight.
-Env: AB_MISSION_SPEED (default 8).
+Env: AB_MISSION_SPEED (default 8), AB_STREAM_CLOCK (vehicle | wall, default vehicle), ARTIFACTS_DIR.
 """
 
 from __future__ import annotations
