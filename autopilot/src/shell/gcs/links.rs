@@ -24,8 +24,18 @@ pub type PeerId = usize;
 const MAX_UDP_PEERS: usize = 16;
 /// Most TCP connections at once; more are refused (closed at once).
 const MAX_TCP_PEERS: usize = 8;
-/// Most bytes read per socket per poll (bounds the work of one tick).
+/// Most bytes read per UDP socket per poll (bounds the work of one tick).
 const MAX_READ_PER_POLL: usize = 64 * 1024;
+/// Most datagrams read per UDP socket per poll. The byte cap alone lets one
+/// tick handle ~1600 small datagrams: after the host stalls the process for
+/// 100 ms, a 10 kHz flood has queued 1000, and handling them in one tick
+/// (about 5 µs each) overran the 2 ms period. 64 per tick is 32,000 per
+/// second, three times the heaviest flood tested (autopilot/tests/flood.rs);
+/// beyond that the backlog waits in the kernel (which drops what overflows).
+const MAX_DATAGRAMS_PER_POLL: usize = 64;
+/// Most bytes read per TCP connection per poll: 4 kB per tick is 2 MB/s, and
+/// bounds the frames one tick handles (about 200 small ones) the same way.
+const MAX_TCP_READ_PER_POLL: usize = 4 * 1024;
 
 /// One received message.
 #[derive(Debug, Clone)]
@@ -400,8 +410,8 @@ impl Links {
         self.polls += 1;
         let mut buf = [0u8; 2048];
         for li in 0..self.udp.len() {
-            let mut read = 0usize;
-            while read < MAX_READ_PER_POLL {
+            let (mut read, mut datagrams) = (0usize, 0usize);
+            while read < MAX_READ_PER_POLL && datagrams < MAX_DATAGRAMS_PER_POLL {
                 let (n, from) = match self.udp[li].socket.recv_from(&mut buf) {
                     Ok(x) => x,
                     // WouldBlock: nothing more. ConnectionRefused (an ICMP
@@ -410,6 +420,7 @@ impl Links {
                     Err(_) => break,
                 };
                 read += n;
+                datagrams += 1;
                 // The sender becomes a peer (gets answers and telemetry) with its
                 // first admitted frame, not with junk: a spoofed source address
                 // sending garbage must neither receive streams nor push a real
@@ -421,7 +432,7 @@ impl Links {
         self.accept_tcp();
         for ti in 0..self.tcp.len() {
             let mut read = 0usize;
-            while read < MAX_READ_PER_POLL {
+            while read < MAX_TCP_READ_PER_POLL {
                 match self.tcp[ti].stream.read(&mut buf) {
                     Ok(0) => {
                         self.tcp[ti].open = false;
@@ -790,6 +801,25 @@ mod tests {
         links.broadcast(&hb());
         gcs.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         assert!(gcs.recv_from(&mut b).is_ok());
+    }
+
+    #[test]
+    fn one_poll_handles_a_bounded_number_of_datagrams() {
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut links =
+            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let port = links.udp_local_addr(0).unwrap().port();
+        let n = MAX_DATAGRAMS_PER_POLL + 36;
+        for _ in 0..n {
+            gcs.send_to(&frame(&hb(), false), ("127.0.0.1", port))
+                .unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(50)); // all queued
+        let mut got = Vec::new();
+        links.poll(&mut got);
+        assert_eq!(got.len(), MAX_DATAGRAMS_PER_POLL, "one poll's share");
+        links.poll(&mut got);
+        assert_eq!(got.len(), n, "the rest on the next poll");
     }
 
     #[test]

@@ -1,0 +1,379 @@
+//! A flooding ground station (issue 6): 10,000 messages per second for 60 s
+//! of simulated flight at `--speed 1` while the vehicle hovers at 1 m. The
+//! control loop must not be delayed (no tick's work over the 2 ms period, from
+//! the exit line) and the hover must stay within its noise band.
+//!
+//! The mix, one datagram per message, in batches of 10 every 1 ms of wall
+//! time: HEARTBEAT (a GCS's), PARAM_REQUEST_READ (by name and by index),
+//! COMMAND_LONG with a command number the dialect does not have (each answered
+//! UNSUPPORTED, with a STATUSTEXT and an events.log line: the most expensive
+//! answer there is), SET_POSITION_TARGET_LOCAL_NED to another system (ignored)
+//! and garbage (counted).
+//!
+//! Duration: the issue asks 60 s of simulated flight; `QBALL_FLOOD_S` shortens
+//! it for a quick local run (the default is the issue's 60 s).
+//! `QBALL_FLOOD_OFF=1` runs the same flight without sending anything: the
+//! control run that tells the machine's overruns from the flood's.
+//!
+//! The machine may be shared (two cores here, other tests in parallel). A tick
+//! preempted by another process takes longer in wall time without doing more
+//! work, so the test also reports, from /proc, the vehicle process's CPU time
+//! per tick and how long it waited runnable for a core (schedstat): an
+//! overrun with a long run-queue wait is the machine's, not the flood's. The
+//! assertion is not weakened for that: it fails, with those figures.
+
+mod common;
+
+use common::{exit_line, patched_v2, v2_frame, Gcs, VehicleOpts};
+use mavlink::dialects::common::*;
+use mavlink::MessageData;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::net::UdpSocket;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Messages per second the flood aims at: one batch of [`BATCH`] per
+/// millisecond.
+const RATE_HZ: u64 = 10_000;
+const BATCH: u64 = 10;
+/// The hover error bound per axis, m. The estimate's noise in a hold is about
+/// 7 mm σ per axis (docs/reproduction.md, Table 5 with noise: 7.1-7.8 mm for
+/// the set-point task); ±5 cm is seven σ, so 600 samples (10 Hz for 60 s) on
+/// three axes stay inside by noise alone (P ≈ 1e-9), and a flood that delayed
+/// the loop or disturbed the set-point would show.
+const HOVER_TOL_M: f32 = 0.05;
+
+fn secs(s: u64) -> Duration {
+    Duration::from_secs(s)
+}
+
+/// The flood's messages, in the order of one batch.
+fn flood_batch(sys: u8, rng: &mut ChaCha8Rng, k: u64) -> Vec<Vec<u8>> {
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let read_name = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: sys,
+        target_component: 1,
+        param_id: "MPC_XY_CRUISE".into(),
+    });
+    let read_index = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: (k % 40) as i16,
+        target_system: sys,
+        target_component: 1,
+        param_id: "".into(),
+    });
+    let unknown = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        target_system: sys,
+        target_component: 1,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        ..Default::default()
+    });
+    let elsewhere = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        x: 3.0,
+        y: -2.0,
+        z: -2.5,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0b1101_1111_1000),
+        target_system: 42,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    });
+    let garbage = |rng: &mut ChaCha8Rng| -> Vec<u8> {
+        let mut g: Vec<u8> = (0..rng.gen_range(8..64)).map(|_| rng.gen()).collect();
+        g[0] = 0xfd; // a frame marker: the decoder has to look at it
+        g
+    };
+    vec![
+        v2_frame(&hb),
+        v2_frame(&read_name),
+        v2_frame(&read_index),
+        patched_v2(&unknown, 28, &(50_000u16 + (k % 100) as u16).to_le_bytes()),
+        patched_v2(&unknown, 28, &31_014u16.to_le_bytes()), // MAV_CMD_USER_5: known, unsupported
+        v2_frame(&elsewhere),
+        v2_frame(&elsewhere),
+        v2_frame(&hb),
+        garbage(rng),
+        garbage(rng),
+    ]
+}
+
+/// Garbage datagrams in one batch (the last two).
+const GARBAGE_PER_BATCH: u64 = 2;
+
+/// What the vehicle process did, from /proc (Linux): CPU time and time spent
+/// waiting runnable for a core, ns; involuntary context switches.
+#[derive(Debug, Clone, Copy, Default)]
+struct ProcStat {
+    run_ns: u64,
+    wait_ns: u64,
+    preempted: u64,
+}
+
+fn proc_stat(pid: u32) -> Option<ProcStat> {
+    let sched = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
+    let mut it = sched.split_whitespace().map(|t| t.parse::<u64>().ok());
+    let (run_ns, wait_ns) = (it.next()??, it.next()??);
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let preempted = status
+        .lines()
+        .find_map(|l| l.strip_prefix("nonvoluntary_ctxt_switches:"))
+        .and_then(|v| v.trim().parse().ok())?;
+    Some(ProcStat {
+        run_ns,
+        wait_ns,
+        preempted,
+    })
+}
+
+/// The kernel's drop count of the UDP socket bound to `port` (/proc/net/udp,
+/// last column), 0 if not found.
+fn udp_drops(port: u16) -> u64 {
+    let want = format!(":{port:04X}");
+    std::fs::read_to_string("/proc/net/udp")
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            (f.get(1)?.ends_with(&want)).then(|| f.last()?.parse::<u64>().ok())?
+        })
+        .sum()
+}
+
+/// Runs the calling thread at nice 19: the flood's sender and reader are the
+/// test's load generator and must not take the vehicle's core on a small
+/// machine (they need little CPU; the rate they reach is asserted). Best
+/// effort: without `renice` the thread keeps its priority.
+fn lower_priority() {
+    let Ok(link) = std::fs::read_link("/proc/thread-self") else {
+        return;
+    };
+    let Some(tid) = link.file_name().and_then(|t| t.to_str()).map(str::to_owned) else {
+        return;
+    };
+    let _ = std::process::Command::new("renice")
+        .args(["-n", "19", "-p", &tid])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status();
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
+}
+
+#[test]
+fn flood_of_10k_messages_per_second_while_hovering() {
+    let t_start = Instant::now();
+    let flood_s: u64 = std::env::var("QBALL_FLOOD_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60);
+    let mut g = Gcs::start("flood", VehicleOpts::default());
+    assert!(g.wait_healthy(secs(15)), "no position estimate");
+    g.takeoff_and_hover(secs(30));
+    assert!(
+        g.wait_settled_z(-1.0, 0.03, 2000, secs(20)).is_some(),
+        "no settled hover at 1 m"
+    );
+    let hold = g
+        .next(secs(3), |m| match m {
+            MavMessage::POSITION_TARGET_LOCAL_NED(p) => Some([p.x, p.y, p.z]),
+            _ => None,
+        })
+        .expect("POSITION_TARGET_LOCAL_NED");
+    let sys = g.system_id;
+    let pid = g.child.as_ref().expect("vehicle").id();
+    let to = g.vehicle.expect("vehicle address");
+    let flood_on = std::env::var("QBALL_FLOOD_OFF").map_or(true, |v| v != "1");
+    let drops_before = udp_drops(to.port());
+
+    // The flood: a sender thread pacing batches every 1 ms, a reader thread
+    // counting answers.
+    let sock = UdpSocket::bind("127.0.0.1:0").expect("udp");
+    sock.set_read_timeout(Some(Duration::from_millis(50)))
+        .expect("timeout");
+    let stop = Arc::new(AtomicBool::new(false));
+    let answers = Arc::new(AtomicU64::new(0));
+    let reader = {
+        let (sock, stop, answers) = (
+            sock.try_clone().expect("clone"),
+            stop.clone(),
+            answers.clone(),
+        );
+        std::thread::spawn(move || {
+            lower_priority();
+            let mut buf = [0u8; 2048];
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok((n, _)) = sock.recv_from(&mut buf) {
+                    let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+                    while let Ok(raw) = r.read_any_raw_message::<MavMessage>() {
+                        let id = raw.message_id();
+                        if id == COMMAND_ACK_DATA::ID || id == PARAM_VALUE_DATA::ID {
+                            answers.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        })
+    };
+    let sender = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            lower_priority();
+            let mut rng = ChaCha8Rng::seed_from_u64(0xf100d);
+            let t0 = Instant::now();
+            let (mut batches, mut sent, mut errors) = (0u64, 0u64, 0u64);
+            while flood_on && !stop.load(Ordering::Relaxed) {
+                // Batches due by the wall clock (a late thread catches up, at
+                // most 10 ms of batches at once, rather than burst).
+                let due = (t0.elapsed().as_micros() as u64 / 1000 + 1).min(batches + 10);
+                while batches < due {
+                    let batch = flood_batch(sys, &mut rng, batches);
+                    debug_assert_eq!(batch.len() as u64, BATCH);
+                    for d in batch {
+                        match sock.send_to(&d, to) {
+                            Ok(_) => sent += 1,
+                            Err(_) => errors += 1,
+                        }
+                    }
+                    batches += 1;
+                }
+                let next = Duration::from_micros(batches * 1000);
+                if let Some(wait) = next.checked_sub(t0.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            (batches, sent, errors, t0.elapsed())
+        })
+    };
+
+    // Hover under the flood for `flood_s` of simulation time (the vehicle's
+    // clock, from its telemetry).
+    let before = proc_stat(pid);
+    let wall0 = Instant::now();
+    let (mut t_first, mut t_last) = (None::<u32>, 0u32);
+    let mut worst = [0.0f32; 3];
+    let mut samples = 0usize;
+    let wall_limit = Instant::now() + secs(flood_s * 3 + 30);
+    while t_first.is_none_or(|t0| t_last.saturating_sub(t0) < (flood_s * 1000) as u32) {
+        assert!(Instant::now() < wall_limit, "the simulation clock stalled");
+        for m in g.pump(Duration::from_millis(100)) {
+            if let MavMessage::LOCAL_POSITION_NED(p) = m {
+                t_first.get_or_insert(p.time_boot_ms);
+                t_last = t_last.max(p.time_boot_ms);
+                for (w, (a, b)) in worst.iter_mut().zip([p.x, p.y, p.z].iter().zip(hold)) {
+                    *w = w.max((a - b).abs());
+                }
+                samples += 1;
+            }
+        }
+    }
+    let wall = wall0.elapsed();
+    let after = proc_stat(pid);
+    stop.store(true, Ordering::Relaxed);
+    let (batches, sent, send_errors, send_wall) = sender.join().expect("sender");
+    reader.join().expect("reader");
+    let sim_s = f64::from(t_last - t_first.unwrap_or(t_last)) * 1e-3;
+    let rate = sent as f64 / send_wall.as_secs_f64().max(1e-9);
+    let garbage = batches * GARBAGE_PER_BATCH;
+    // Datagrams the kernel dropped because the vehicle's socket buffer was
+    // full (the vehicle never saw them).
+    let dropped = udp_drops(to.port()).saturating_sub(drops_before);
+
+    // Still answering and hovering afterwards.
+    let r = g.command(
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [
+            AUTOPILOT_VERSION_DATA::ID as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
+    );
+    assert_eq!(
+        r,
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "no ACK after the flood"
+    );
+    let armed = g.armed();
+    let (code, stderr) = g.stop();
+    let line = exit_line(&stderr).unwrap_or_else(|| panic!("no exit line: {stderr}"));
+    let ticks_in_flood = (sim_s * 500.0).max(1.0);
+    let (cpu_per_tick_us, waited_ms, preempted) = match (before, after) {
+        (Some(b), Some(a)) => (
+            (a.run_ns - b.run_ns) as f64 * 1e-3 / ticks_in_flood,
+            (a.wait_ns - b.wait_ns) as f64 * 1e-6,
+            a.preempted - b.preempted,
+        ),
+        _ => (f64::NAN, f64::NAN, 0),
+    };
+    let report = format!(
+        "flood: {sent} messages in {:.1} s of wall time = {rate:.0} msg/s (aim {RATE_HZ}; {send_errors} send errors), \
+         {} answers (COMMAND_ACK, PARAM_VALUE) received; {garbage} garbage datagrams\n\
+         simulated {sim_s:.1} s in {:.1} s of wall time: real-time factor {:.3}\n\
+         hover error per axis (x, y, z) max {:.1} / {:.1} / {:.1} mm over {samples} samples (bound {:.0} mm)\n\
+         exit line: {} ticks, {} overruns of the 2 ms period, longest tick {} us, {} malformed; \
+         {dropped} datagrams dropped by the kernel (the vehicle's socket buffer full)\n\
+         vehicle process over the flood: {cpu_per_tick_us:.0} us of CPU per tick, {waited_ms:.0} ms waiting \
+         runnable for a core, {preempted} involuntary context switches; load average {}\n\
+         test wall time {:.1} s",
+        send_wall.as_secs_f64(),
+        answers.load(Ordering::Relaxed),
+        wall.as_secs_f64(),
+        sim_s / wall.as_secs_f64(),
+        worst[0] * 1e3,
+        worst[1] * 1e3,
+        worst[2] * 1e3,
+        HOVER_TOL_M * 1e3,
+        line.ticks,
+        line.overruns,
+        line.longest_us,
+        line.malformed,
+        loadavg(),
+        t_start.elapsed().as_secs_f64(),
+    );
+    eprintln!("{report}");
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    assert_eq!(code, Some(130), "exit code after SIGINT; stderr: {stderr}");
+    assert_eq!(armed, Some(true), "the vehicle stopped flying\n{report}");
+    if !flood_on {
+        eprintln!("control run (no flood): no assertion on the flood");
+        return;
+    }
+    assert!(
+        rate >= 0.9 * RATE_HZ as f64,
+        "the flood reached only {rate:.0} msg/s\n{report}"
+    );
+    assert!(
+        worst.iter().all(|&w| w <= HOVER_TOL_M),
+        "hover left its noise band\n{report}"
+    );
+    // Every garbage datagram the vehicle received is counted (those the
+    // kernel dropped never reached it; the drops are of every kind, so this
+    // bound is loose by the non-garbage share of them).
+    assert!(
+        line.malformed + dropped >= garbage,
+        "garbage not all counted ({} of {garbage}, {dropped} dropped)\n{report}",
+        line.malformed
+    );
+    assert_eq!(
+        line.overruns, 0,
+        "control ticks over the 2 ms period (see the CPU per tick and the run-queue wait: \
+         a tick that waited for a core is the machine's load, not the flood's work)\n{report}"
+    );
+}
