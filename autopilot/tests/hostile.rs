@@ -1119,6 +1119,133 @@ fn sp_with(mask: u16, pos: [f32; 3], vel: [f32; 3], acc: [f32; 3]) -> Setpoint {
     }
 }
 
+/// The bad values every parameter gets in [`param_sweep`].
+const BAD_VALUES: [(&str, f32); 4] = [("NaN", NAN), ("+Inf", INF), ("-Inf", -INF), ("1e30", 1e30)];
+
+/// Each COMMAND_LONG parameter (1..7) of ARM_DISARM, NAV_TAKEOFF,
+/// DO_REPOSITION, DO_SET_MODE, SET_MESSAGE_INTERVAL, MISSION_START and
+/// DO_CHANGE_SPEED set to each of [`BAD_VALUES`] over a base command that is
+/// answered without changing anything, with the answer commands.rs gives:
+///
+/// | command (phase) | base | bad param → answer |
+/// |---|---|---|
+/// | ARM_DISARM (flight) | disarm, not forced: TEMPORARILY_REJECTED | p1 → DENIED; p2..p7 ignored (only 21196 forces) |
+/// | NAV_TAKEOFF (floor, disarmed) | lat = lon = 0, 201 m AMSL: TEMPORARILY_REJECTED | p5/p6 1e30 (beyond ±90°/±180°), p7 ±Inf → DENIED; p7 NaN (MIS_TAKEOFF_ALT) and 1e30 (a number: the disarmed check comes first), p5/p6 NaN/±Inf (lat/lon not both finite: "here"), p1..p4 → TEMPORARILY_REJECTED |
+/// | DO_REPOSITION (flight) | all NaN: ACCEPTED, stay | p4 ±Inf/1e30 → DENIED (\|yaw\| ≤ 360°); p7 1e30 → DENIED (geofence); p7 ±Inf (kept, as PX4's isfinite), p5/p6 alone (lat/lon need both), p1..p3 → ACCEPTED |
+/// | DO_SET_MODE (floor, POSCTL) | POSCTL: ACCEPTED | p1..p3 → DENIED (integers 0..255); p4..p7 ignored → ACCEPTED |
+/// | SET_MESSAGE_INTERVAL (floor) | LOCAL_POSITION_NED at its 100 ms: ACCEPTED | p1, p2 → DENIED; p3..p7 ignored → ACCEPTED |
+/// | MISSION_START (floor, M0) | first item 3 (M0 has 0..2): DENIED | p1 1e30 → DENIED; p2..p7 ignored → DENIED; p1 NaN/±Inf not swept: they start at item 0 (PX4 ignores an invalid p1 too) |
+/// | DO_CHANGE_SPEED (floor) | speed −1 (no change): ACCEPTED | p2 ±Inf/1e30 → DENIED; p2 NaN (no change), p1, p3..p7 ignored → ACCEPTED |
+fn param_sweep() -> Vec<Case> {
+    use Expect::Ack;
+    use MavCmd::*;
+    use MavResult::*;
+    use Phase::*;
+    let finite_huge = |x: f32| x.is_finite();
+    let mut v = Vec::new();
+    let lpos = LOCAL_POSITION_NED_DATA::ID as f32;
+    #[allow(clippy::type_complexity)]
+    let sweeps: Vec<(
+        MavCmd,
+        Phase,
+        [f32; 7],
+        Box<dyn Fn(usize, f32) -> MavResult>,
+    )> = vec![
+        (
+            MAV_CMD_COMPONENT_ARM_DISARM,
+            Flight,
+            [0.0; 7],
+            Box::new(|k, _| {
+                if k == 0 {
+                    MAV_RESULT_DENIED
+                } else {
+                    MAV_RESULT_TEMPORARILY_REJECTED
+                }
+            }),
+        ),
+        (
+            MAV_CMD_NAV_TAKEOFF,
+            Ground,
+            [NAN, NAN, NAN, NAN, 0.0, 0.0, HOME_AMSL + 1.0],
+            Box::new(move |k, x| match k {
+                4 | 5 if finite_huge(x) => MAV_RESULT_DENIED,
+                6 if x.is_infinite() => MAV_RESULT_DENIED,
+                _ => MAV_RESULT_TEMPORARILY_REJECTED,
+            }),
+        ),
+        (
+            MAV_CMD_DO_REPOSITION,
+            Flight,
+            [NAN; 7],
+            Box::new(move |k, x| match k {
+                3 if !x.is_nan() => MAV_RESULT_DENIED,
+                6 if finite_huge(x) => MAV_RESULT_DENIED,
+                _ => MAV_RESULT_ACCEPTED,
+            }),
+        ),
+        (
+            MAV_CMD_DO_SET_MODE,
+            Ground,
+            [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            Box::new(|k, _| {
+                if k < 3 {
+                    MAV_RESULT_DENIED
+                } else {
+                    MAV_RESULT_ACCEPTED
+                }
+            }),
+        ),
+        (
+            MAV_CMD_SET_MESSAGE_INTERVAL,
+            Ground,
+            [lpos, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            Box::new(|k, _| {
+                if k < 2 {
+                    MAV_RESULT_DENIED
+                } else {
+                    MAV_RESULT_ACCEPTED
+                }
+            }),
+        ),
+        (
+            MAV_CMD_MISSION_START,
+            Ground,
+            [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            Box::new(|_, _| MAV_RESULT_DENIED),
+        ),
+        (
+            MAV_CMD_DO_CHANGE_SPEED,
+            Ground,
+            [1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            Box::new(move |k, x| match k {
+                1 if !x.is_nan() => MAV_RESULT_DENIED,
+                _ => MAV_RESULT_ACCEPTED,
+            }),
+        ),
+    ];
+    for (cmd, phase, base, expect) in sweeps {
+        for k in 0..7 {
+            for (vname, x) in BAD_VALUES {
+                if cmd == MAV_CMD_MISSION_START && k == 0 && !x.is_finite() {
+                    continue; // starts the mission at item 0: not a no-op
+                }
+                let mut p = base;
+                p[k] = x;
+                let short = format!("{cmd:?}")
+                    .trim_start_matches("MAV_CMD_")
+                    .to_string();
+                v.push(case(
+                    phase,
+                    format!("{short} p{} {vname}", k + 1),
+                    Input::Long(cmd, p),
+                    Ack(expect(k, x)),
+                ));
+            }
+        }
+    }
+    v
+}
+
 /// The catalogue. `h` is the nominal hover point (NED) the off-board cases
 /// build on.
 fn catalogue(h: [f32; 3]) -> Vec<Case> {
@@ -1497,34 +1624,49 @@ fn catalogue(h: [f32; 3]) -> Vec<Case> {
     use MavMissionResult::*;
     let wp = |p: [f32; 4], x: i32, y: i32, z: f32| Upload(waypoint(p, x, y, z));
     let ok_p = [1.0, 0.0, 0.0, NAN];
+    // Every param of a waypoint: NaN / ±Inf / 1e30 in param 1 (hold) and 2
+    // (acceptance radius), ±Inf / 1e30 in param 4 (yaw; NaN keeps it), all four
+    // in z; param 3 (pass radius) is ignored, as in PX4.
+    for k in [0usize, 1, 3] {
+        for (vname, x) in BAD_VALUES {
+            if k == 3 && x.is_nan() {
+                continue;
+            }
+            let mut p = ok_p;
+            p[k] = x;
+            let r = [
+                MAV_MISSION_INVALID_PARAM1,
+                MAV_MISSION_INVALID_PARAM2,
+                MAV_MISSION_INVALID_PARAM3,
+                MAV_MISSION_INVALID_PARAM4,
+            ][k];
+            v.push(case(
+                Ground,
+                format!("mission NAV_WAYPOINT param {} {vname}", k + 1),
+                wp(p, 5000, 0, -1.0),
+                Mission(r),
+            ));
+        }
+    }
+    for (vname, z) in BAD_VALUES {
+        v.push(case(
+            Ground,
+            format!("mission NAV_WAYPOINT z {vname}"),
+            wp(ok_p, 5000, 0, z),
+            Mission(MAV_MISSION_INVALID_PARAM7),
+        ));
+    }
     for (name, p, r) in [
-        ("hold NaN", [NAN, 0.0, 0.0, NAN], MAV_MISSION_INVALID_PARAM1),
-        (
-            "hold +Inf",
-            [INF, 0.0, 0.0, NAN],
-            MAV_MISSION_INVALID_PARAM1,
-        ),
         (
             "hold -1 s",
             [-1.0, 0.0, 0.0, NAN],
             MAV_MISSION_INVALID_PARAM1,
         ),
         (
-            "acceptance NaN",
-            [1.0, NAN, 0.0, NAN],
-            MAV_MISSION_INVALID_PARAM2,
-        ),
-        (
             "acceptance 101 m",
             [1.0, 101.0, 0.0, NAN],
             MAV_MISSION_INVALID_PARAM2,
         ),
-        (
-            "acceptance -Inf",
-            [1.0, -INF, 0.0, NAN],
-            MAV_MISSION_INVALID_PARAM2,
-        ),
-        ("yaw +Inf", [1.0, 0.0, 0.0, INF], MAV_MISSION_INVALID_PARAM4),
         (
             "yaw 400 deg",
             [1.0, 0.0, 0.0, 400.0],
@@ -1554,9 +1696,13 @@ fn catalogue(h: [f32; 3]) -> Vec<Case> {
             -1.0,
             MAV_MISSION_INVALID_PARAM6_Y,
         ),
-        ("z NaN", 5000, 0, NAN, MAV_MISSION_INVALID_PARAM7),
-        ("z +Inf", 5000, 0, INF, MAV_MISSION_INVALID_PARAM7),
-        ("z -1e30", 5000, 0, -1e30, MAV_MISSION_INVALID_PARAM7),
+        (
+            "z -1001 m (up)",
+            5000,
+            0,
+            -1001.0,
+            MAV_MISSION_INVALID_PARAM7,
+        ),
     ] {
         v.push(case(
             Ground,
@@ -1987,6 +2133,10 @@ fn catalogue(h: [f32; 3]) -> Vec<Case> {
         Ack(MAV_RESULT_DENIED),
     ));
 
+    // --- Every parameter of the commands that take numbers, NaN / ±Inf /
+    // 1e30 in turn, over a base command that changes nothing.
+    v.extend(param_sweep());
+
     // --- OFFBOARD: a bad set-point stream for 0.3 s between good ones.
     let [x, y, z] = h;
     let pv = type_mask::POSITION_VELOCITY;
@@ -2141,9 +2291,16 @@ fn run_phase(
     good_sp: &Setpoint,
     report: &mut Report,
 ) {
-    // The heading held: the mean of half a second of ATTITUDE (20 Hz).
-    let yaws: Vec<f32> = g
-        .pump(Duration::from_millis(500))
+    // The heading held: the mean of half a second of ATTITUDE (20 Hz), the
+    // off-board stream kept going meanwhile.
+    let offboard = phase == Phase::Offboard;
+    let since = g.rx.len();
+    if offboard {
+        stream_for(g, good_sp, g.system_id, Duration::from_millis(500));
+    } else {
+        g.pump(Duration::from_millis(500));
+    }
+    let yaws: Vec<f32> = g.rx[since..]
         .iter()
         .filter_map(|m| match m {
             MavMessage::ATTITUDE(a) => Some(a.yaw),
@@ -2153,7 +2310,16 @@ fn run_phase(
     assert!(!yaws.is_empty(), "no ATTITUDE in 0.5 s");
     let yaw = yaws[0] + yaws.iter().map(|y| wrap_pi(y - yaws[0])).sum::<f32>() / yaws.len() as f32;
     let mut before = read_state(g).expect("state at the phase start");
-    let offboard = phase == Phase::Offboard;
+    let (mode, armed) = match phase {
+        Phase::NoMission | Phase::Ground => (px4_mode::POSCTL, false),
+        Phase::Flight => (px4_mode::LOITER, true),
+        Phase::Offboard => (px4_mode::OFFBOARD, true),
+    };
+    assert!(
+        before.custom_mode == mode && before.armed == armed,
+        "{phase:?} phase: the vehicle is not in its state ({mode:#x}, armed {armed}): {before:?}; texts {:?}",
+        g.full_texts()
+    );
     for c in cases.iter().filter(|c| c.phase == phase) {
         let since = g.rx.len();
         let answer = run_input(g, side, &c.input, good_sp);
