@@ -118,7 +118,15 @@ fn assert_soft_touchdown(g: &mut Gcs) {
     let (_, _err) = g.stop();
     let dir = g.log_dir().expect("log dir");
     let speeds = touchdown_speeds(&dir);
-    assert!(!speeds.is_empty(), "no touchdown in truth.csv");
+    let rows = std::fs::read_to_string(dir.join("truth.csv"))
+        .map(|t| t.lines().count())
+        .unwrap_or(0);
+    assert!(
+        !speeds.is_empty(),
+        "no touchdown in {}/truth.csv ({rows} lines); texts {:?}",
+        dir.display(),
+        g.texts()
+    );
     // Every contact after the flight counts (a bounce must be soft too).
     let worst = speeds.iter().copied().fold(0.0, f64::max);
     assert!(
@@ -166,13 +174,13 @@ fn low_battery_warns_then_lands() {
     let mut g = Gcs::start(
         "fs-bat",
         VehicleOpts {
-            speed: "4",
+            speed: "2",
             ..Default::default()
         },
     );
     take_off(&mut g, false);
-    // ~16 min of hover drained 200x faster: 25 % left after ~3.6 s of sim time.
-    param_set(&mut g, "SIM_BAT_DRAIN", 200.0);
+    // ~16 min of hover drained 100x faster: 25 % left after ~7 s of sim time.
+    param_set(&mut g, "SIM_BAT_DRAIN", 100.0);
     let low = g.wait_for(Duration::from_secs(20), |m| {
         matches!(m, MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("Battery low"))
     });

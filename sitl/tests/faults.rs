@@ -101,16 +101,19 @@ fn armed_but_inert(mut c: SimConfig) -> SimConfig {
 /// the model is changed on purpose, print the new digests and update them.
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 #[test]
+// The digests were recorded before fault injection and re-recorded once when
+// the accelerometer began to feel the floor's impact (these runs lift off and
+// come down); nothing else changed them.
 fn default_output_is_bit_identical_to_before_fault_injection() {
     for (name, cfg, seed, want) in [
         (
             "default",
             SimConfig::default(),
             1,
-            0x9769_f8ed_b564_0f6c_u64,
+            0x5bea_d0ff_167c_1137_u64,
         ),
-        ("gusty", gusty(), 7, 0x0a3c_a253_40b4_248e),
-        ("markers", markers(), 3, 0xccef_6a2a_45d5_d230),
+        ("gusty", gusty(), 7, 0x78d2_0e41_1349_ece2),
+        ("markers", markers(), 3, 0xaf37_93fa_fb4e_277e),
     ] {
         let got = digest(&run(&cfg, seed, 2500));
         assert_eq!(got, want, "{name}: {got:#018x}");
