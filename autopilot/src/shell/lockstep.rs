@@ -70,11 +70,31 @@ pub struct LoopStats {
     pub last_t_us: u64,
     pub bad_messages: u64,
     /// Ticks whose own work (IMU sample in → actuator command out, including
-    /// the ground-station handling) took longer than the control period: the
-    /// deadline misses a real-time autopilot would have.
+    /// the ground-station handling) took longer than the control period, in
+    /// this thread's CPU time: the deadline misses the autopilot's work would
+    /// cause on a dedicated core (time spent waiting for a core is the host's).
     pub overruns: u64,
-    /// The longest tick's work, µs.
+    /// The longest tick's work, CPU µs.
     pub max_tick_us: u64,
+    /// The same in wall time (includes the host's preemption), for reports.
+    pub wall_overruns: u64,
+    pub max_tick_wall_us: u64,
+}
+
+/// This thread's CPU time, µs (CLOCK_THREAD_CPUTIME_ID; 0 if unavailable).
+fn thread_cpu_us() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer and has
+    // no other effect; on failure (it cannot fail for this clock on Linux) the
+    // zero value is kept.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64) * 1_000_000 + (ts.tv_nsec as u64) / 1000
 }
 
 /// The loop's fixed inputs.
@@ -170,6 +190,7 @@ pub fn run(
         };
         let t_us = imu.time_us;
         let work_began = std::time::Instant::now();
+        let cpu_began = thread_cpu_us();
         pilot.on_imu(t_us, imu.gyro_radps, imu.accel_mps2);
         let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref(), pilot.healthy(t_us));
         if let Some(cfg) = driver.take_config() {
@@ -222,9 +243,15 @@ pub fn run(
             pilot.healthy(t_us),
         )?;
         driver.after_tick(t_us, &cmd, &out);
-        let work_us = work_began.elapsed().as_micros() as u64;
+        let period_us = setup.nominal_dt_s * 1e6;
+        let wall_us = work_began.elapsed().as_micros() as u64;
+        stats.max_tick_wall_us = stats.max_tick_wall_us.max(wall_us);
+        if wall_us as f64 > period_us {
+            stats.wall_overruns += 1;
+        }
+        let work_us = thread_cpu_us().saturating_sub(cpu_began);
         stats.max_tick_us = stats.max_tick_us.max(work_us);
-        if work_us as f64 > setup.nominal_dt_s * 1e6 {
+        if work_us as f64 > period_us {
             stats.overruns += 1;
         }
         stats.ticks += 1;

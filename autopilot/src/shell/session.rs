@@ -327,7 +327,11 @@ impl Session<'_> {
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
         driver.gcs.flush();
         eprintln!(
-            "autopilot: {} control ticks, {} over the {:.1} ms period (longest {} µs); {} ground-station frames dropped as malformed, {} by the signing policy",
+            "autopilot: wall time per tick (with the host's preemption): {} over the period, longest {} µs",
+            stats.wall_overruns, stats.max_tick_wall_us
+        );
+        eprintln!(
+            "autopilot: {} control ticks, {} over the {:.1} ms period in CPU time (longest {} µs); {} ground-station frames dropped as malformed, {} by the signing policy",
             stats.ticks,
             stats.overruns,
             1e3 / self.cfg.autopilot.control_rate_hz,

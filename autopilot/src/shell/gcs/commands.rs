@@ -169,6 +169,8 @@ impl AckKey {
 pub struct AckCache {
     recent: Vec<(AckKey, MavResult, u64)>,
     warned: Vec<(PeerId, u32)>,
+    /// When each (peer, command) last got a refusal STATUSTEXT, µs.
+    texted: Vec<(PeerId, u16, u64)>,
 }
 
 impl AckCache {
@@ -189,6 +191,29 @@ impl AckCache {
         self.recent.push((key, result, t_us));
         if self.recent.len() > 64 {
             self.recent.remove(0);
+        }
+    }
+
+    /// Whether a refusal text for `(peer, command)` may go out at `t_us`: at
+    /// most one per second of simulation time (the table keeps 64 entries).
+    pub fn text_due(&mut self, peer: PeerId, command: u16, t_us: u64) -> bool {
+        match self
+            .texted
+            .iter_mut()
+            .find(|e| e.0 == peer && e.1 == command)
+        {
+            Some(e) if t_us.saturating_sub(e.2) < 1_000_000 => false,
+            Some(e) => {
+                e.2 = t_us;
+                true
+            }
+            None => {
+                if self.texted.len() >= 64 {
+                    self.texted.remove(0);
+                }
+                self.texted.push((peer, command, t_us));
+                true
+            }
         }
     }
 

@@ -478,9 +478,14 @@ impl Gcs {
             }
         }
         let (result, text) = commands::execute(self, m.peer, cmd, v);
+        // The reason goes out once per second per (peer, command) at most: a
+        // client hammering a refused command gets every ACK, but not a
+        // STATUSTEXT (and a log line) each time (no amplification).
         if let Some(t) = text {
-            self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &t);
-            self.log_event(v.t_us, &format!("COMMAND {} refused: {t}", cmd.command));
+            if self.acks.text_due(m.peer, cmd.command, v.t_us) {
+                self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &t);
+                self.log_event(v.t_us, &format!("COMMAND {} refused: {t}", cmd.command));
+            }
         }
         self.acks.put(key, result, v.t_us);
         if cmd.wants_ack {
