@@ -330,6 +330,17 @@ impl Session<'_> {
             "autopilot: wall time per tick (with the host's preemption): {} over the period, longest {} µs",
             stats.wall_overruns, stats.max_tick_wall_us
         );
+        // The same counts in the flight's events.log, so a log alone tells
+        // what the links dropped.
+        let c = driver.gcs.links().counters();
+        driver.gcs.log_event(
+            stats.last_t_us,
+            &format!(
+                "LINKS {} frames in, {} dropped as malformed, {} by the signing policy; {} control ticks, {} over the period in CPU time",
+                c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns
+            ),
+        );
+        driver.gcs.flush();
         eprintln!(
             "autopilot: {} control ticks, {} over the {:.1} ms period in CPU time (longest {} µs); {} ground-station frames dropped as malformed, {} by the signing policy",
             stats.ticks,
