@@ -20,7 +20,19 @@
 //! work, so the test also reports, from /proc, the vehicle process's CPU time
 //! per tick and how long it waited runnable for a core (schedstat): an
 //! overrun with a long run-queue wait is the machine's, not the flood's. The
-//! assertion is not weakened for that: it fails, with those figures.
+//! assertion is not weakened for that: it fails, with those figures. (The
+//! exit line counts the whole run, take-off included.)
+//!
+//! What was measured on a shared two-core host (load 2-5), with each tick's
+//! thread CPU time (CLOCK_THREAD_CPUTIME_ID) added to the loop in a scratch
+//! copy: most overruns (3 of 5, 8 of 14, 16 of 21 in three runs) were ticks
+//! that did under 1 ms of work and were preempted; the others, one or two per
+//! minute, did 2.6-7 ms of CPU work and went away with gcs.tlog not written
+//! (8 of 8 overruns then preempted, no tick over 1.4 ms of CPU): the
+//! telemetry log's synchronous writes inside the tick (every frame in and
+//! out, about 0.44 MB/s under this flood) are what the flood costs the loop.
+//! The same flight without the flood had 1 to 56 overruns, all but one
+//! (a 3 ms start-up tick) preemptions.
 
 mod common;
 
