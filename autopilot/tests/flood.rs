@@ -31,8 +31,9 @@
 //! (8 of 8 overruns then preempted, no tick over 1.4 ms of CPU): the
 //! telemetry log's synchronous writes inside the tick (every frame in and
 //! out, about 0.44 MB/s under this flood) are what the flood costs the loop.
-//! The same flight without the flood had 1 to 56 overruns, all but one
-//! (a 3 ms start-up tick) preemptions.
+//! The same flight without the flood (`QBALL_FLOOD_OFF=1`) had 56 overruns in
+//! one run on a busier host, and 1 in an instrumented run (one tick of 3.1 ms
+//! of CPU).
 
 mod common;
 
