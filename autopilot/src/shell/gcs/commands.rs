@@ -169,8 +169,8 @@ impl AckKey {
 pub struct AckCache {
     recent: Vec<(AckKey, MavResult, u64)>,
     warned: Vec<(PeerId, u32)>,
-    /// When each (peer, command) last got a refusal STATUSTEXT, µs.
-    texted: Vec<(PeerId, u16, u64)>,
+    /// When each (peer, command, text) last got a refusal STATUSTEXT, µs.
+    texted: Vec<(PeerId, u16, u64, u64)>,
 }
 
 impl AckCache {
@@ -194,24 +194,29 @@ impl AckCache {
         }
     }
 
-    /// Whether a refusal text for `(peer, command)` may go out at `t_us`: at
-    /// most one per second of simulation time (the table keeps 64 entries).
-    pub fn text_due(&mut self, peer: PeerId, command: u16, t_us: u64) -> bool {
+    /// Whether the refusal `text` for `(peer, command)` may go out at `t_us`:
+    /// the same text at most once per second of simulation time (a different
+    /// reason always goes out; the table keeps 64 entries).
+    pub fn text_due(&mut self, peer: PeerId, command: u16, text: &str, t_us: u64) -> bool {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        text.hash(&mut h);
+        let key = h.finish();
         match self
             .texted
             .iter_mut()
-            .find(|e| e.0 == peer && e.1 == command)
+            .find(|e| e.0 == peer && e.1 == command && e.2 == key)
         {
-            Some(e) if t_us.saturating_sub(e.2) < 1_000_000 => false,
+            Some(e) if t_us.saturating_sub(e.3) < 1_000_000 => false,
             Some(e) => {
-                e.2 = t_us;
+                e.3 = t_us;
                 true
             }
             None => {
                 if self.texted.len() >= 64 {
                     self.texted.remove(0);
                 }
-                self.texted.push((peer, command, t_us));
+                self.texted.push((peer, command, key, t_us));
                 true
             }
         }

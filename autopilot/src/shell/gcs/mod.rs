@@ -482,7 +482,7 @@ impl Gcs {
         // client hammering a refused command gets every ACK, but not a
         // STATUSTEXT (and a log line) each time (no amplification).
         if let Some(t) = text {
-            if self.acks.text_due(m.peer, cmd.command, v.t_us) {
+            if self.acks.text_due(m.peer, cmd.command, &t, v.t_us) {
                 self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &t);
                 self.log_event(v.t_us, &format!("COMMAND {} refused: {t}", cmd.command));
             }
