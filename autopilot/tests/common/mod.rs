@@ -78,42 +78,7 @@ impl Gcs {
     /// Starts `autopilot sitl` sending to a fresh local UDP socket, and waits
     /// for its first heartbeat.
     pub fn start(name: &str, opts: VehicleOpts) -> Gcs {
-        let sock = UdpSocket::bind("127.0.0.1:0").expect("udp");
-        sock.set_read_timeout(Some(Duration::from_millis(20)))
-            .expect("timeout");
-        let port = sock.local_addr().expect("addr").port();
-        let logs = scratch(name);
-        let tcp_port = free_tcp_port();
-        let child = Command::new(autopilot_bin())
-            .args(["sitl", "--speed", opts.speed, "--seed", "7"])
-            .args(["--instance", &opts.instance.to_string()])
-            .args(["--gcs", &format!("udpout:127.0.0.1:{port}")])
-            .args(["--tcp", &tcp_port.to_string()])
-            .args(["--log-root", &logs.display().to_string()])
-            .args([
-                "--param-file",
-                &logs.join("params.txt").display().to_string(),
-            ])
-            .args(&opts.extra)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("autopilot starts");
-        let mut g = Gcs {
-            child: Some(child),
-            sock,
-            vehicle: None,
-            logs,
-            tcp_port,
-            seq: 0,
-            rx: Vec::new(),
-            system_id: 1 + opts.instance as u8,
-        };
-        g.wait_for(Duration::from_secs(20), |m| {
-            matches!(m, MavMessage::HEARTBEAT(_))
-        })
-        .expect("first heartbeat");
-        g
+        Gcs::start_in(scratch(name), opts)
     }
 
     /// Sends one message as a ground station (system 255, component 190).
