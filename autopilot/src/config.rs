@@ -59,6 +59,23 @@ impl AutopilotConfig {
         self.airframe
             .validate()
             .map_err(|e| format!("autopilot.airframe.{e}"))?;
+        // Each ceiling must lift the vehicle: a thrust limit below the weight
+        // passes the per-field range checks but cannot hover (fuzz finding F4,
+        // docs/fuzzing.md). Level flight is the least it must manage.
+        let weight_n = self.airframe.mass_kg * qball::GRAVITY_MPS2;
+        let full_n = 4.0 * self.airframe.rotor_max_n;
+        for (key, frac) in [
+            ("lars", self.lars.thrust_max_frac),
+            ("rgtc", self.rgtc.thrust_max_frac),
+        ] {
+            if frac * full_n <= weight_n {
+                return Err(format!(
+                    "autopilot.{key}.thrust_max_frac: {:.1} N not above the weight {weight_n:.1} N (need > {:.3})",
+                    frac * full_n,
+                    weight_n / full_n
+                ));
+            }
+        }
         Ok(())
     }
 }

@@ -649,6 +649,9 @@ table! {
     { name: "SIM_BAT_DRAIN", ty: Real32, unit: "1", min: 0.0, max: 1000.0,
       description: "Simulated battery drain multiplier, for failsafe tests (choice: 1)" }
       => extra_real!(battery_drain_mult);
+    { name: "LARS_TILT_RATE", ty: Real32, unit: "1/s", min: 0.05, max: 1e4,
+      description: "LARS largest rate of the commanded tilt ratio (choice: 1.5)" }
+      => cfg_real!(autopilot.lars.tilt_rate_max);
 }
 
 #[cfg(test)]
@@ -803,6 +806,25 @@ mod tests {
         assert!(e.len() <= 50, "{e}");
         let e = t.set(&"A".repeat(300), 1.0).unwrap_err().to_string();
         assert!(e.len() <= 50, "{e}");
+    }
+
+    #[test]
+    fn a_thrust_ceiling_below_the_weight_is_refused() {
+        // In range ([0.3, 1]) but 0.5 · 24 N = 12 N cannot lift 13.7 N (F4).
+        let mut t = ParamTable::new(Config::default(), ExtraParams::default());
+        let before = t.clone();
+        for name in ["LARS_THR_MAX", "RGTC_THR_MAX"] {
+            let e = t.set(name, 0.5).unwrap_err();
+            let text = e.to_string();
+            assert!(
+                matches!(&e, ParamError::Invalid(m) if m.starts_with(name)),
+                "{text}"
+            );
+            assert!(text.contains("not above the weight 13.7 N"), "{text}");
+            assert!(text.len() <= 100, "{text}");
+            assert_eq!(t, before);
+        }
+        assert!(t.set("LARS_THR_MAX", 0.6).is_ok(), "14.4 N lifts it");
     }
 
     #[test]

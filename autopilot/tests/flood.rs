@@ -15,25 +15,23 @@
 //! `QBALL_FLOOD_OFF=1` runs the same flight without sending anything: the
 //! control run that tells the machine's overruns from the flood's.
 //!
-//! Overruns: the exit line counts ticks whose work exceeded the period in the
-//! control thread's CPU time (a tick preempted by another process is the
-//! host's, not the autopilot's); the wall-time figures (preemption included)
-//! come on their own line and are reported. The machine may be shared (two
-//! cores here, other tests in parallel), so the test also reports, from
-//! /proc, the vehicle process's CPU time per tick and how long it waited
-//! runnable for a core (schedstat). The exit line counts the whole run,
-//! take-off included.
+//! Deadline misses: the exit line counts ticks whose work exceeded the period
+//! in the control thread's CPU time (a tick preempted by another process is
+//! the host's, not the autopilot's); the wall-time figures (preemption
+//! included) come on their own line and are reported, with the tick-time
+//! percentiles and the slow ticks broken down by part (command, control,
+//! link, log, after). The machine may be shared (two cores here, other tests
+//! in parallel), so the test also reports, from /proc, the vehicle process's
+//! CPU time per tick and how long it waited runnable for a core (schedstat).
+//! The exit line counts the whole run, take-off included.
 //!
-//! What was measured on a shared two-core host (load 2-5), with wall-time
-//! overruns and each tick's thread CPU time (before the loop counted CPU
-//! time): most wall-time overruns (3 of 5, 8 of 14, 16 of 21 in three runs)
-//! were ticks that did under 1 ms of work and were preempted; the others, one
-//! or two per minute, did 2.6-7 ms of CPU work and went away with gcs.tlog
-//! not written (8 of 8 overruns then preempted, no tick over 1.4 ms of CPU):
-//! the telemetry log's synchronous writes inside the tick (every frame in and
-//! out, about 0.44 MB/s under this flood) are what the flood costs the loop.
-//! The same flight without the flood had 56 wall-time overruns in one run on
-//! a busier host, and 1 in an instrumented run (one tick of 3.1 ms of CPU).
+//! History: the first version of this test found one or two ticks a minute
+//! of 2.6-7 ms of CPU that went away with gcs.tlog not written (about
+//! 0.44 MB/s under this flood, written synchronously in the tick). The tlog
+//! is now written by its own thread (`shell::gcs::tlog`). What remains on
+//! this VM are rare slow ticks that come with or without the flood, slow in
+//! every part of the tick alike (host interrupts charged to the thread): see
+//! the bounds at the end of the test.
 
 mod common;
 
@@ -161,6 +159,22 @@ fn wall_line(stderr: &str) -> Option<(u64, u64)> {
     }
 }
 
+/// `autopilot: tick CPU time median A µs, 99th percentile B µs, 99.9th C µs`:
+/// (A, B, C).
+fn percentile_line(stderr: &str) -> Option<(u64, u64, u64)> {
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("tick CPU time median"))?;
+    let n: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|t| t.parse().ok())
+        .collect();
+    match n[..] {
+        [p50, 99, p99, 99, 9, p999, _ticks] => Some((p50, p99, p999)),
+        _ => None,
+    }
+}
+
 /// The kernel's drop count of the UDP socket bound to `port` (/proc/net/udp,
 /// last column), 0 if not found.
 fn udp_drops(port: u16) -> u64 {
@@ -200,13 +214,7 @@ fn loadavg() -> String {
         .unwrap_or_default()
 }
 
-// Ignored in the default run (CI) until the known cause is fixed: under this
-// flood one or two control ticks a minute take 2.6-7 ms of CPU, measured to
-// be the synchronous `gcs.tlog` writes inside the tick (every frame in and out,
-// ~0.44 MB/s). The fix is to write the telemetry log from its own thread.
-// Run it with `cargo test -p autopilot --test flood -- --ignored`.
 #[test]
-#[ignore = "known overrun: synchronous gcs.tlog writes in the control tick (see above)"]
 fn flood_of_10k_messages_per_second_while_hovering() {
     let t_start = Instant::now();
     let flood_s: u64 = std::env::var("QBALL_FLOOD_S")
@@ -347,6 +355,8 @@ fn flood_of_10k_messages_per_second_while_hovering() {
     let (code, stderr) = g.stop();
     let line = exit_line(&stderr).unwrap_or_else(|| panic!("no exit line: {stderr}"));
     let (wall_overruns, wall_longest_us) = wall_line(&stderr).unwrap_or((0, 0));
+    let (p50_us, p99_us, p999_us) =
+        percentile_line(&stderr).unwrap_or_else(|| panic!("no tick percentile line: {stderr}"));
     let ticks_in_flood = (sim_s * 500.0).max(1.0);
     let (cpu_per_tick_us, waited_ms, preempted) = match (before, after) {
         (Some(b), Some(a)) => (
@@ -361,11 +371,13 @@ fn flood_of_10k_messages_per_second_while_hovering() {
          {} answers (COMMAND_ACK, PARAM_VALUE) received; {garbage} garbage datagrams\n\
          simulated {sim_s:.1} s in {:.1} s of wall time: real-time factor {:.3}\n\
          hover error per axis (x, y, z) max {:.1} / {:.1} / {:.1} mm over {samples} samples (bound {:.0} mm)\n\
+         tick CPU time median {p50_us} us, 99th percentile {p99_us} us, 99.9th {p999_us} us\n\
          exit line: {} ticks, {} over the 2 ms period in CPU time, longest tick {} us of CPU, {} malformed; \
          in wall time {wall_overruns} over the period, longest {wall_longest_us} us; \
          {dropped} datagrams dropped by the kernel (the vehicle's socket buffer full)\n\
          vehicle process over the flood: {cpu_per_tick_us:.0} us of CPU per tick, {waited_ms:.0} ms waiting \
          runnable for a core, {preempted} involuntary context switches; load average {}\n\
+         {} (the flood ran from t = {:.1} s)\n\
          test wall time {:.1} s",
         send_wall.as_secs_f64(),
         answers.load(Ordering::Relaxed),
@@ -380,6 +392,12 @@ fn flood_of_10k_messages_per_second_while_hovering() {
         line.longest_us,
         line.malformed,
         loadavg(),
+        stderr
+            .lines()
+            .filter(|l| l.contains("the longest tick") || l.contains("slow tick"))
+            .collect::<Vec<_>>()
+            .join("\n"),
+        f64::from(t_first.unwrap_or(0)) * 1e-3,
         t_start.elapsed().as_secs_f64(),
     );
     eprintln!("{report}");
@@ -406,21 +424,27 @@ fn flood_of_10k_messages_per_second_while_hovering() {
         "garbage not all counted ({} of {garbage}, {dropped} dropped)\n{report}",
         line.malformed
     );
-    // The exit line counts ticks whose work took longer than the 2 ms period in
-    // the control thread's CPU time (preemption excluded). On a shared 2-core
-    // VM even CPU time carries the neighbours' cache misses and the
-    // hypervisor's steal, so a single tick a little over the period is the
-    // host's; the flood's own work would show as many ticks, or long ones.
-    // Asserted: no tick over twice the period, at most one in 10,000 over it.
+    // The control loop's budget. The flood's own work shows in every tick
+    // (each one handles the ~20 datagrams of its 2 ms, capped per socket, and
+    // answers ~8 of them), so it moves the whole tick-time distribution:
+    // 99 % of the ticks must finish in under half the period. Measured: median
+    // 80-85 us, 99th percentile 255-315 us, 99.9th 595-1145 us under the
+    // flood; the 99.9th is where the host's slow ticks start to show (below),
+    // so it is reported, not bounded.
     assert!(
-        line.longest_us < 4000,
-        "a control tick took {} us of CPU (period 2000 us): under this flood such ticks \
-         were measured to vanish with gcs.tlog not written (the telemetry log's synchronous \
-         writes in the tick; see the module docs)\n{report}",
-        line.longest_us
+        p99_us <= 1000,
+        "the 99th percentile tick took {p99_us} us of CPU (period 2000 us)\n{report}"
     );
+    // The single ticks over the period: on the shared two-core VM they come
+    // without any flood too, and are the host's (the kernel here has no
+    // IRQ_TIME_ACCOUNTING, so interrupt time is charged to the running thread;
+    // such ticks are slow in every part, the control law included, which
+    // runs the same arithmetic every tick). Measured without the flood: 1 in
+    // 19,841, 6 in 29,789, 2, 4 and 8 in 14,002 ticks (worst 1 in 1,750), up
+    // to 81 ms long. So the bound is one in 1,000: twice the worst host rate
+    // seen, where a flood that reached the loop would make thousands.
     assert!(
-        line.overruns * 10_000 <= line.ticks,
+        line.overruns * 1000 <= line.ticks,
         "{} control ticks over the 2 ms period in CPU time\n{report}",
         line.overruns
     );

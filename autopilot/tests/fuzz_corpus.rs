@@ -1960,22 +1960,18 @@ fn make_seed_corpus() {
 
 // ------------------------------------------------------------------ findings
 //
-// Found while checking what the seeds fly (docs/fuzzing.md, "Findings"):
-// ignored so CI stays green; run with `-- --ignored finding_`. Each fails
-// until its finding is fixed, then drop the #[ignore].
+// Regression tests of what the seeds found (docs/fuzzing.md, "Findings").
 
-/// F1: the transfer out of a NAV_LOITER_TURNS orbit (speed 0.5 m/s, radius
-/// 0.3 m: centripetal 0.83 m/s², above the 0.5 m/s² transfer limit) to a
-/// point 0.3 m away with a quarter turn of heading. `Transfer::with_limits`
-/// grows T by 10 % while the sampled peaks exceed the limits, but with a
+/// F1 (fixed): the transfer out of a NAV_LOITER_TURNS orbit (speed 0.5 m/s,
+/// radius 0.3 m: centripetal 0.83 m/s², above the 0.5 m/s² transfer limit)
+/// to a point 0.3 m away with a quarter turn of heading. `Transfer::with_limits`
+/// grew T by 10 % while the sampled peaks exceeded the limits, but with a
 /// non-zero boundary acceleration a longer T makes the velocity peak larger,
-/// so it runs all 40 steps: T = 267 s, 15 m/s, 1 km from the target. The
-/// upload's geofence check (`Fence::check_sequence`) samples tracks and
-/// go-to points, not transfers, so the mission is accepted; in flight the
-/// geofence breach (5 m) stops it (seed `mission-every-item`).
+/// so it ran all 40 steps: T = 267 s, 15 m/s, 1 km from the target. Now it
+/// takes the T that exceeds the limits least. (The upload's geofence check
+/// now samples transfers too: `commander::tests::sequences_are_checked_along_their_transfers`.)
 #[test]
-#[ignore = "finding F1: open (mission::transfer::Transfer::with_limits)"]
-fn finding_transfer_out_of_an_orbit_runs_away() {
+fn transfer_out_of_an_orbit_stays_near() {
     use mission::items::ItemContext;
     use mission::{Leg, Trajectory, Transfer, TransferLimits};
     let n = f64::NAN;
@@ -2027,13 +2023,20 @@ fn finding_transfer_out_of_an_orbit_runs_away() {
         min_duration_s: transfer.min_duration_s,
     };
     let tr = Transfer::with_limits(&from, &to, &limits).unwrap();
-    let (v, _, _) = tr.sampled_peaks(2000);
+    let (v, a, _) = tr.sampled_peaks(2000);
     let far = (0..=2000)
         .map(|i| (tr.sample(tr.duration_s() * f64::from(i) / 2000.0).pos_m - to.pos_m).norm())
         .fold(0.0, f64::max);
+    // No T meets the limits from this state exactly (the orbit already
+    // exceeds the acceleration limit); the one chosen is within 10 % of them,
+    // and the path stays within the braking distance: at 0.5 m/s and
+    // 0.5 m/s², 0.25 m beyond the 0.3 m start distance, plus the turn.
+    let v_lim = limits.max_speed_mps.max(from.vel_mps.norm());
+    let a_lim = limits.max_acc_mps2.max(from.acc_mps2.norm());
     assert!(
-        v <= 1.01 * limits.max_speed_mps.max(from.vel_mps.norm()) && far < 1.0,
-        "T = {:.1} s, peak speed {v:.2} m/s, {far:.1} m from the target",
+        v <= 1.1 * v_lim && a <= 1.1 * a_lim && far < 1.0,
+        "T = {:.1} s, peak speed {v:.2} m/s (limit {v_lim:.2}), peak acceleration {a:.2} m/s² \
+         (limit {a_lim:.2}), {far:.2} m from the target",
         tr.duration_s()
     );
 }

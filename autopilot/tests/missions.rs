@@ -82,3 +82,52 @@ fn same_seed_same_flight_bit_for_bit() {
     fly::fly(&cfg, &file, 4, |t| c.push((t.truth.pos_m, t.rotor_cmd_n))).expect("flies");
     assert!(a != c, "another seed gives another flight");
 }
+
+/// Position steps at 0.5 m height in eight directions, 0.6-2 m long, flown as
+/// the lab flew Table 6 (take off where the vehicle stands, then the set-point
+/// jumps to (0.4, 0, 0.5) m: transfer mode "step"). Among them the paper's
+/// return step at t = 115 s, (-1, -0.5) m. Before the tilt command was slewed
+/// (`LarsConfig::tilt_rate_max`) LARS lost its attitude and hit the floor on 8
+/// of these 32 (steps towards -x of 0.6 m and more, towards -y of 0.8 m and
+/// more): the ξ loops asked for the whole tilt at once and the saturated
+/// rotors let it overshoot past the limit. Asserted: every step is flown
+/// (no crash, no recovery law), the vehicle stays above 0.3 m (it sinks
+/// 13 cm on the worst step, to 0.37 m: the tilt costs lift until the height
+/// loop catches up), holds within 5 cm of the set-point on average and lands.
+#[test]
+fn lars_flies_position_steps_in_every_direction() {
+    let base = shipped_missions()
+        .into_iter()
+        .find(|(n, _)| *n == "table6-setpoint")
+        .expect("table6-setpoint")
+        .1;
+    let cfg = Config::default();
+    let mut worst_z = f64::INFINITY;
+    for k in 0..8 {
+        let a = f64::from(k) * std::f64::consts::FRAC_PI_4;
+        for d in [0.6, 1.0, 1.5, 2.0] {
+            let mut file = MissionFile::from_toml_str(base).expect("parses");
+            file.start_m = [0.4 + d * a.cos(), d * a.sin(), 0.0];
+            // Take-off and its 5 s hover end at 6.9 s, the 2 s settle and
+            // the 30 s hold follow, then the landing.
+            let mut min_z = f64::INFINITY;
+            let r = fly::fly(&cfg, &file, 7, |t| {
+                if (7_000_000..37_000_000).contains(&t.time_us) {
+                    min_z = min_z.min(t.truth.pos_m.z);
+                }
+            })
+            .expect("flies");
+            let what = format!("step {d} m towards {:.0} deg", a.to_degrees() + 180.0);
+            assert!(r.completed && !r.crashed, "{what}: {r:?}");
+            assert_eq!(r.recovery_ticks, 0, "{what}");
+            assert!(min_z > 0.3, "{what}: down to {min_z:.3} m");
+            worst_z = worst_z.min(min_z);
+            let track = r.phases.iter().find(|p| p.name == "track").expect("track");
+            assert!(
+                track.mean_error_m.iter().all(|e| e.abs() < 0.05),
+                "{what}: {track:?}"
+            );
+        }
+    }
+    eprintln!("lowest height over the 32 steps: {worst_z:.3} m");
+}

@@ -228,8 +228,7 @@ fn consistent_floor_max(thrust_max_frac: f64) -> f64 {
 }
 
 /// Any f64 up to ±1e300 and the non-finite values, the extremes over-weighted.
-/// (Beyond ~7e307 a torque overflows inside the allocator: see
-/// `finding_allocator_overflow_gives_nan_forces`.)
+/// (Values up to f64::MAX: `allocator_overflow_gives_no_nan_forces`.)
 fn any_value() -> impl Strategy<Value = f64> {
     prop_oneof![
         4 => -100.0..100.0f64,
@@ -294,22 +293,21 @@ proptest! {
 
 // ------------------------------------------------------------------ findings
 //
-// Properties that do not hold today (docs/fuzzing.md, "Findings"): ignored so
-// CI stays green, run with `cargo test -p autopilot --test props_control --
-// --ignored`. Each fails until its finding is fixed; then drop the #[ignore].
+// Regression tests of the fuzzing findings (docs/fuzzing.md, "Findings").
 
-/// F3: a torque beyond ~7e307 N·m overflows to ∞ in `Mixer::roll_pitch_part`
-/// (τ·0.5/L) or in the yaw split (τz/(4 K_τ)); the scale that sheds it is 0
-/// and ∞·0 = NaN reaches the rotor forces (qball/src/mixer.rs).
+/// F3 (fixed): a torque beyond ~7e307 N·m overflowed to ∞ in
+/// `Mixer::roll_pitch_part` (τ·0.5/L) or in the yaw split (τz/(4 K_τ)); the
+/// scale that shed it was 0 and ∞·0 = NaN reached the rotor forces. The
+/// allocator now bounds each component at `qball::mixer::WRENCH_BOUND`.
 #[test]
-#[ignore = "finding F3: open (qball::Mixer::allocate)"]
-fn finding_allocator_overflow_gives_nan_forces() {
+fn allocator_overflow_gives_no_nan_forces() {
     let af = Airframe::default();
     let mixer = Mixer::new(af.arm_m, af.yaw_coeff_m);
     for torque in [
         Vec3::new(0.0, f64::MAX, 0.0),
         Vec3::new(-f64::MAX, 0.0, 0.0),
         Vec3::new(0.0, 0.0, 1e308),
+        Vec3::new(f64::MAX, -f64::MAX, f64::MAX),
     ] {
         let a = mixer.allocate(
             &Wrench {
@@ -327,28 +325,49 @@ fn finding_allocator_overflow_gives_nan_forces() {
     }
 }
 
-/// F4: when the thrust floor m·g·accel_min_frac/r33 is above the ceiling
-/// thrust_max_frac·4·f_max, LARS clamps h to the floor and commands more than
-/// its thrust limit (`h.clamp(h_min, h_max.max(h_min))`). Both values are
-/// in their parameter ranges (LARS_ACC_MIN ≤ 0.9, LARS_THR_MAX ≥ 0.3), and
-/// LARS_THR_MAX = 0.3 alone is a ceiling (7.2 N) below the weight (13.7 N).
+/// F4 (fixed): when the thrust floor m·accel_min_frac·g was above the
+/// ceiling thrust_max_frac·4·f_max·r33, LARS clamped h to the floor and
+/// commanded more than its thrust limit; and LARS_THR_MAX = 0.3 was accepted,
+/// a ceiling (7.2 N) below the weight (13.7 N). Now a ceiling not above the
+/// weight is refused (naming the key), and the ceiling wins over the floor.
 #[test]
-#[ignore = "finding F4: open (autopilot::control::lars, params cross-check)"]
-fn finding_lars_thrust_floor_beats_the_ceiling() {
+fn lars_thrust_ceiling_beats_the_floor() {
     let af = Airframe::default();
-    let cfg = LarsConfig {
-        accel_min_frac: 0.9,
-        thrust_max_frac: 0.3,
+    let low = autopilot::config::AutopilotConfig {
+        lars: LarsConfig {
+            thrust_max_frac: 0.3,
+            ..Default::default()
+        },
         ..Default::default()
     };
-    assert!(cfg.validate().is_ok(), "the configuration is accepted");
-    let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
+    let err = low.validate().expect_err("a ceiling below the weight");
+    assert!(err.contains("autopilot.lars.thrust_max_frac"), "{err}");
+    let mut rgtc_low = autopilot::config::AutopilotConfig::default();
+    rgtc_low.rgtc.thrust_max_frac = 0.5; // 12 N < 13.7 N
+    let err = rgtc_low.validate().expect_err("RGTC too");
+    assert!(err.contains("autopilot.rgtc.thrust_max_frac"), "{err}");
+
+    // The highest floor with the lowest accepted ceiling, tilted: the
+    // ceiling (scaled by r33) is then below the floor and must win.
+    let cfg = LarsConfig {
+        accel_min_frac: 0.9,
+        thrust_max_frac: 0.6,
+        ..Default::default()
+    };
+    let whole = autopilot::config::AutopilotConfig {
+        lars: cfg,
+        ..Default::default()
+    };
+    assert!(whole.validate().is_ok(), "the configuration is accepted");
+    let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
+    let tilt = 0.6f64; // rad: r33 = 0.83, ceiling 14.3·0.83 = 11.8 N < floor 12.4 N
+    s.rot = nalgebra::Rotation3::from_axis_angle(&Vec3::x_axis(), tilt).into_inner();
     let out = Lars::new(cfg, af)
-        .update(&s, &FlatOutput::hold(s.pos_m, 0.0), 0.002)
+        .update(&s, &FlatOutput::hold(Vec3::new(0.0, 0.0, 3.0), 0.0), 0.002)
         .unwrap();
     let ceiling = 4.0 * af.rotor_max_n * cfg.thrust_max_frac;
     assert!(
-        out.wrench.thrust_n <= ceiling,
+        out.wrench.thrust_n <= ceiling + 1e-9,
         "thrust {:.2} N above the ceiling {ceiling:.2} N",
         out.wrench.thrust_n
     );

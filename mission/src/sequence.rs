@@ -301,6 +301,10 @@ pub struct SequenceRunner {
 /// loop in `update` however far time jumps.
 const MAX_STAGES_PER_LEG: usize = 4;
 
+/// The most samples [`SequenceRunner::visit_planned`] takes of one path or
+/// track (a 10,000 s track at 20 Hz).
+pub const MAX_PLANNED_SAMPLES: usize = 200_000;
+
 impl SequenceRunner {
     /// Validate every leg (errors name the leg: `legs[2].hold_s`,
     /// `legs[1].track.duration_s`), build every leg's path and start leg 0 at
@@ -341,6 +345,60 @@ impl SequenceRunner {
             stage,
             last_t_s: t0_s,
         })
+    }
+
+    /// Every set-point position the legs' paths and tracks pass through,
+    /// sampled every `dt_s` (at most [`MAX_PLANNED_SAMPLES`] per path or
+    /// track, ends included), in flight order: `visit(leg, what, t, pos)`
+    /// where `what` is "transfer" or "trajectory" and `t` the time into it.
+    /// Stops at the first `Err` and returns it. For up-front checks such as
+    /// the geofence: the transfers are what the runner will fly, built from
+    /// each leg's planned start, so a transfer that swings out (an orbit's
+    /// exit) is seen before take-off. Landing descents are vertical and not
+    /// visited.
+    pub fn visit_planned<E>(
+        &self,
+        dt_s: f64,
+        mut visit: impl FnMut(usize, &'static str, f64, &Vector3<f64>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let dt = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            0.05
+        };
+        let mut each =
+            |leg: usize, what: &'static str, dur: f64, f: &dyn Fn(f64) -> Vector3<f64>| {
+                let n = if dur.is_finite() && dur > 0.0 {
+                    ((dur / dt).ceil() as usize).clamp(1, MAX_PLANNED_SAMPLES)
+                } else {
+                    0
+                };
+                for k in 0..=n {
+                    let t = if n == 0 {
+                        0.0
+                    } else {
+                        dur * k as f64 / n as f64
+                    };
+                    visit(leg, what, t, &f(t))?;
+                }
+                Ok(())
+            };
+        for (i, c) in self.legs.iter().enumerate() {
+            if let Some(path) = c.kind.path() {
+                each(i, "transfer", path.duration_s(), &|t| path.sample(t).pos_m)?;
+            }
+            if let Kind::Track {
+                trajectory,
+                duration_s,
+                ..
+            } = &c.kind
+            {
+                each(i, "trajectory", *duration_s, &|t| {
+                    trajectory.sample(t).pos_m
+                })?;
+            }
+        }
+        Ok(())
     }
 
     /// Advance to time `t_s` (same clock as `t0_s`, non-decreasing) given the

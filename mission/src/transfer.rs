@@ -191,16 +191,31 @@ impl Transfer {
             .max(from.yaw_rate_radps.abs())
             .max(to.yaw_rate_radps.abs())
             * slack;
-        let mut tr = Self::new(from, to, t)?;
-        for _ in 0..40 {
+        // Grow T until the sampled peaks meet the limits. With non-zero
+        // boundary velocity or acceleration a longer T is not always gentler
+        // (the boundary terms drift further the longer they act: fuzz finding
+        // F1, an orbit's exit ran away to 1 km), so when no T on the way meets
+        // them, take the one that exceeds them least.
+        let excess = |tr: &Self| {
             let (v, a, w) = tr.sampled_peaks(200);
-            if v <= v_lim && a <= a_lim && w <= w_lim {
+            (v / v_lim).max(a / a_lim).max(w / w_lim)
+        };
+        let mut tr = Self::new(from, to, t)?;
+        let mut best = (excess(&tr), tr);
+        for _ in 0..40 {
+            if best.0 <= 1.0 {
                 break;
             }
             t *= 1.1;
             tr = Self::new(from, to, t)?;
+            let e = excess(&tr);
+            if e < best.0 {
+                best = (e, tr);
+            } else if e > 2.0 * best.0 {
+                break; // past the least excess and growing: longer only worsens
+            }
         }
-        Ok(tr)
+        Ok(best.1)
     }
 
     /// Sampled peaks of |v|, |a| and |ψ̇| on `n` + 1 evenly spaced points of the

@@ -29,6 +29,10 @@ pub const ROTOR_DIRECTION: [[f64; 3]; 4] = [
 /// tests pass unchanged).
 pub const THRUST_SHIFT_MAX_FRAC: f64 = 0.35;
 
+/// The largest thrust (N) or torque (N·m) component [`Mixer::allocate`]
+/// takes as given; beyond it the request is saturated anyway.
+pub const WRENCH_BOUND: f64 = 1e12;
+
 /// Total thrust and body torques.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Wrench {
@@ -125,7 +129,17 @@ impl Mixer {
     /// least coupled axis (as in PX4's allocator without air-mode).
     pub fn allocate(&self, w: &Wrench, rotor_max_n: f64) -> Allocation {
         let f_max = rotor_max_n.max(0.0);
-        let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+        // Non-finite parts are dropped, and finite ones bounded far beyond
+        // any rotor's reach, so τ·0.5/L and τz/(4 K_τ) stay finite (a torque
+        // near f64::MAX overflowed to ∞ there and ∞·0 gave NaN forces: fuzz
+        // finding F3, docs/fuzzing.md).
+        let finite = |v: f64| {
+            if v.is_finite() {
+                v.clamp(-WRENCH_BOUND, WRENCH_BOUND)
+            } else {
+                0.0
+            }
+        };
         let torque = Vec3::new(
             finite(w.torque_nm.x),
             finite(w.torque_nm.y),

@@ -37,11 +37,9 @@ Timeline (section V and V-B; the paper's times for LARS in brackets):
  5. "at t = 115 s the Qball is commanded to return to (0.4, 0, 0.5), resulting in a jump in
     errors due to the step command ... the height error does not increase, as expected due to
     the LARS control design" [115 s]. From our tangent point (1.4, 0.5, z_d) that step is
-    (-1, -0.5) m, and it makes LARS lose its attitude and flip (a vehicle bug: LARS flips on
-    position steps towards -x of >= 0.6 m or -y of >= 0.8 m, also in-process; steps towards
-    +x of 1.4 m and +y of 1 m are flown). test_table6_return_step flies exactly that step and is a
-    strict xfail for LARS until the bug is fixed; the timeline tests return with
-    DO_REPOSITION (the vehicle's smooth transfer) so that the landing stays covered;
+    (-1, -0.5) m. test_table6_return_step flies exactly that step for both controllers (LARS
+    used to flip on it: its tilt command is now slewed, LARS_TILT_RATE, docs/model.md); the
+    timeline tests return with DO_REPOSITION (the vehicle's smooth transfer);
  6. land: NAV_LAND, wait for ON_GROUND and the disarm.
 
 Frames: set-points are stated in the world frame (x North, y West, z Up) and go through
@@ -247,9 +245,8 @@ def fly_table6(v: Vehicle, controller: str, z_d: float) -> Table6Run:
     v.wait_position(world_to_ned(tangent), hover_tol, timeout_s=3.0, hold_s=2.0)
 
     # 5. Return to (0.4, 0, z_d). The paper steps the set-point back; from the tangent point
-    #    that is a (-1, -0.5) m step, which makes LARS flip (a vehicle bug, pinned by
-    #    test_table6_return_step below). Here the return is the vehicle's own: DO_REPOSITION,
-    #    a smooth transfer at MPC_XY_CRUISE, so the rest of the timeline stays tested.
+    #    that is a (-1, -0.5) m step, flown by test_table6_return_step below. Here the return
+    #    is the vehicle's own: DO_REPOSITION, a smooth transfer at MPC_XY_CRUISE.
     result = v.command_int(
         mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_LOCAL_NED, -1, 1, 0, NAN, round(n * 1e4), round(e * 1e4), d
     )
@@ -351,22 +348,12 @@ def test_table6_rgtc(vehicles, request):
     assert run.circle_centre[1] < 0, f"the paper's shift is towards negative y; centre y = {run.circle_centre[1]:.4f} m"
 
 
-BUG_RETURN_STEP = (
-    "vehicle bug: LARS flips on a position step towards -x/-y (here (-1, -0.5) m from the "
-    "tangent point; from hover at 0.5 m, -x steps >= 0.6 m and -y steps >= 0.8 m flip, +x/+y "
-    "steps of 1.4 m / 1 m do not): the tilt passes 35 deg 0.25 s after the step, rotor 1 saturates at "
-    "6 N, the commanded torques grow to 13 N m, the recovery cuts the motors at ~85 deg; the "
-    "vehicle then lies upside down, still armed in OFFBOARD. Reproduced in-process "
-    "(fly-inprocess, a step transfer to a point 1 m towards -x)"
-)
-
-
 @pytest.mark.gcs
 @pytest.mark.wall_limit(300)
 @pytest.mark.parametrize(
     "controller,z_d",
     [
-        pytest.param("lars", 0.5, marks=pytest.mark.xfail(strict=True, reason=BUG_RETURN_STEP)),
+        ("lars", 0.5),
         ("rgtc", 0.75),
     ],
 )

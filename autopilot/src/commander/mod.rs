@@ -366,10 +366,10 @@ impl Fence {
 
     /// Every point a sequence would fly, checked against the geofence (the
     /// mission validator's up-front refusal): take-off heights, waypoints,
-    /// landing points and each trajectory sampled at 20 Hz over its duration.
+    /// landing points, and each trajectory and each transfer between legs
+    /// sampled at 20 Hz over its duration.
     /// The error names the leg.
     pub fn check_sequence(&self, seq: &Sequence) -> Result<(), (usize, String)> {
-        use mission::Trajectory;
         for (i, leg) in seq.legs.iter().enumerate() {
             let bad = |e: Refusal| (i, e.text().to_string());
             match leg {
@@ -397,16 +397,7 @@ impl Fence {
                     );
                     self.check_point(&p).map_err(bad)?;
                 }
-                Leg::Track { track, .. } => {
-                    let n = (track.duration_s * 20.0).ceil().clamp(1.0, 200_000.0) as usize;
-                    for k in 0..=n {
-                        let t = track.duration_s * k as f64 / n as f64;
-                        let p = track.trajectory.sample(t).pos_m;
-                        self.check_point(&p).map_err(|e| {
-                            (i, format!("trajectory at t = {t:.1} s: {}", e.text()))
-                        })?;
-                    }
-                }
+                Leg::Track { .. } => {} // sampled below, with the transfers
                 Leg::Land { point_xy_m, .. } => {
                     if let Some([x, y]) = point_xy_m {
                         let d = (Vec3::new(*x, *y, 0.0).xy() - self.home_m.xy()).norm();
@@ -422,6 +413,29 @@ impl Fence {
                     }
                 }
             }
+        }
+        // The paths the runner will fly between the legs and the tracks,
+        // built as the runner builds them from home (fuzz finding F1: an
+        // orbit's exit transfer swung out of the fence and was not seen).
+        // A sequence the runner refuses is refused by the mission validator.
+        if let Ok(runner) =
+            SequenceRunner::new(seq.clone(), FlatOutput::hold(self.home_m, 0.0), 0.0)
+        {
+            runner.visit_planned(0.05, |leg, what, t, p| {
+                // A take-off climbs from the floor, below the fence's floor
+                // (its height is checked above). The first leg's transfer
+                // starts wherever the vehicle holds when the mission starts,
+                // not at home: a rest-to-rest quintic stays on the segment
+                // between two points inside the (convex) fence, so it needs
+                // no sampling; only later legs start from known set-points.
+                if matches!(seq.legs.get(leg), Some(Leg::Takeoff(_)))
+                    || (leg == 0 && what == "transfer")
+                {
+                    return Ok(());
+                }
+                self.check_point(p)
+                    .map_err(|e| (leg, format!("{what} at t = {t:.1} s: {}", e.text())))
+            })?;
         }
         Ok(())
     }

@@ -490,6 +490,67 @@ fn sequences_are_checked_against_the_fence() {
     assert!(e.1.contains("GF_MAX_VER_DIST"), "{}", e.1);
 }
 
+/// Fuzz finding F1: the check samples the transfers between legs, not only
+/// the legs' own points. A circle of 4.7 m radius at 1 rad/s is inside the
+/// 5 m fence, and so is the hold on its end point; the transfer that brakes
+/// from 4.7 m/s to that hold (at up to the circle's own 4.7 m/s²) runs on
+/// along the tangent for over a metre and crosses the fence.
+#[test]
+fn sequences_are_checked_along_their_transfers() {
+    use mission::trajectory::{Circle, Hold};
+    use mission::{TrackSpec, TrajectorySpec};
+    let s = Sim::new();
+    let fence = s.c.fence();
+    let circle = TrajectorySpec::Circle(Circle {
+        center_m: [0.0, 0.0, 1.0],
+        radius_m: 4.7,
+        omega_radps: 1.0,
+        phase_rad: 0.0,
+        yaw_rad: 0.0,
+        yaw_rate_radps: 0.0,
+    });
+    // Into the circle by a step (the set-point jumps onto it: nothing swings
+    // out), out of it by the default smooth transfer.
+    let step = TransferSpec {
+        mode: mission::TransferMode::Step,
+        ..TransferSpec::default()
+    };
+    let track = |transfer, trajectory, duration_s| Leg::Track {
+        transfer,
+        track: TrackSpec {
+            trajectory,
+            duration_s,
+        },
+    };
+    let smooth = TransferSpec::default();
+    let lap = std::f64::consts::TAU;
+    let end = mission::Trajectory::sample(&circle, lap).pos_m;
+    let hold = TrajectorySpec::Hold(Hold {
+        pos_m: [end.x, end.y, end.z],
+        yaw_rad: 0.0,
+    });
+    let takeoff = Leg::Takeoff(TakeoffSpec::default());
+    let seq = Sequence {
+        legs: vec![takeoff, track(step, circle, lap), track(smooth, hold, 5.0)],
+    };
+    let e = fence.check_sequence(&seq).unwrap_err();
+    assert_eq!(e.0, 2, "the exit transfer, in the hold's leg: {}", e.1);
+    assert!(e.1.starts_with("transfer at t = "), "{}", e.1);
+    assert!(e.1.contains("GF_MAX_HOR_DIST"), "{}", e.1);
+    // The same legs slowly (0.1 rad/s, 0.47 m/s): accepted.
+    let slow = TrajectorySpec::Circle(Circle {
+        omega_radps: 0.1,
+        ..match circle {
+            TrajectorySpec::Circle(c) => c,
+            _ => unreachable!(),
+        }
+    });
+    let seq = Sequence {
+        legs: vec![takeoff, track(step, slow, 5.0), track(smooth, hold, 5.0)],
+    };
+    assert!(fence.check_sequence(&seq).is_ok());
+}
+
 #[test]
 fn gcs_loss_holds_then_lands_only_after_a_gcs_was_seen() {
     let mut s = Sim::new();

@@ -52,6 +52,16 @@ pub struct LarsConfig {
     /// Largest total thrust as a fraction of 4·f_max. Choice: 0.9, leaving a
     /// tenth of the rotor range for attitude control.
     pub thrust_max_frac: f64,
+    /// Largest rate of the commanded tilt ratios (ξ1d, ξ2d), 1/s (tan of the
+    /// tilt per second; ≈ rad/s for small tilts). Choice: 1.5. The paper's ξ
+    /// loops are linear: a position step asks for the full tilt at once,
+    /// the torque it takes saturates the rotors (two of them carry 4.8 of
+    /// their 6 N in hover with the actual model's offset centre of mass), and
+    /// the attitude overshoots past the tilt limit and the vehicle falls. With
+    /// the commanded tilt slewed at 1.5/s every step of 0.6-2 m in eight
+    /// directions is flown at 0.5 m (docs/model.md); tracking is unchanged
+    /// (the Appendix B tilts move at a tenth of that).
+    pub tilt_rate_max: f64,
 }
 
 impl Default for LarsConfig {
@@ -67,6 +77,7 @@ impl Default for LarsConfig {
             tilt_max_deg: 35.0,
             accel_min_frac: 0.2,
             thrust_max_frac: 0.9,
+            tilt_rate_max: 1.5,
         }
     }
 }
@@ -96,6 +107,12 @@ impl LarsConfig {
             ));
         }
         super::check_limits("lars", self.tilt_max_deg, self.thrust_max_frac)?;
+        if !(self.tilt_rate_max > 0.0 && self.tilt_rate_max <= 1e6) {
+            return Err(format!(
+                "lars.tilt_rate_max: must be in (0, 1e6] (got {})",
+                self.tilt_rate_max
+            ));
+        }
         Ok(())
     }
 }
@@ -121,6 +138,9 @@ pub struct Lars {
     limits: ChartLimits,
     loops: [Compensator; 6],
     last_alloc: Option<Allocation>,
+    /// The slewed tilt command of the last update (None after a reset: the
+    /// next starts from the measured tilt, bumpless).
+    xi_cmd: Option<[f64; 2]>,
 }
 
 impl Lars {
@@ -133,6 +153,7 @@ impl Lars {
             limits: ChartLimits::default(),
             loops,
             last_alloc: None,
+            xi_cmd: None,
         }
     }
 
@@ -211,7 +232,10 @@ impl Controller for Lars {
         let h_max = self.cfg.thrust_max_frac * 4.0 * self.airframe.rotor_max_n * r33 / m;
         let h_min = self.cfg.accel_min_frac * g;
         let h_wanted = g + self.loops[LoopId::Z as usize].output(e_p.z, e_v.z) + a_ff.z;
-        let h = h_wanted.clamp(h_min, h_max.max(h_min));
+        // The ceiling wins over the floor: when tilted far enough that the
+        // thrust limit is below the floor, commanding the floor would exceed
+        // the limit (fuzz finding F4).
+        let h = h_wanted.min(h_max).max(h_min.min(h_max));
         let mut z_limit = Limit::from_clamp(h_wanted, h);
         if z_limit == Limit::None {
             // The mixer moved the thrust to make room for roll/pitch: do not wind
@@ -233,6 +257,20 @@ impl Controller for Lars {
             let s = tilt_max / tilt;
             xi_d = [xi_d[0] * s, xi_d[1] * s];
         }
+        // Slew the tilt command (LarsConfig::tilt_rate_max); the position
+        // loops see a slewed command as a limit too (anti-windup).
+        let prev = self.xi_cmd.unwrap_or([cp.xi.x, cp.xi.y]);
+        let max_step = self.cfg.tilt_rate_max * dt_s;
+        let mut slewed = false;
+        for (x, p) in xi_d.iter_mut().zip(prev) {
+            let d = *x - p;
+            if d.abs() > max_step {
+                slewed = true;
+                *x = p + max_step.copysign(d);
+            }
+        }
+        self.xi_cmd = Some(xi_d);
+        let tilt_limited = tilt_limited || slewed;
         for (id, want, k) in [(LoopId::X, ux, 0usize), (LoopId::Y, uy, 1)] {
             let limit = if tilt_limited {
                 Limit::from_clamp(want, xi_d[k] * h)
@@ -302,6 +340,7 @@ impl Controller for Lars {
     fn reset(&mut self) {
         self.loops.iter_mut().for_each(Compensator::reset);
         self.last_alloc = None;
+        self.xi_cmd = None;
     }
 }
 

@@ -64,7 +64,7 @@ pub enum LoopEnd {
 }
 
 /// Counters of one run.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct LoopStats {
     pub ticks: u64,
     pub last_t_us: u64,
@@ -76,9 +76,104 @@ pub struct LoopStats {
     pub overruns: u64,
     /// The longest tick's work, CPU µs.
     pub max_tick_us: u64,
+    /// When it happened, simulation µs (to find its cause in the logs).
+    pub max_tick_at_us: u64,
+    /// The first [`SLOW_TICKS_KEPT`] ticks over the period in CPU time, with
+    /// where their time went (to tell the GCS handling from the control law
+    /// from the logs).
+    pub slow_ticks: Vec<SlowTick>,
+    /// Every tick's CPU time, for percentiles: one rare slow tick is the
+    /// host's (a shared VM charges interrupt time to whatever thread runs),
+    /// a shift of the 99.9th percentile is ours.
+    pub tick_cpu: TickHistogram,
     /// The same in wall time (includes the host's preemption), for reports.
     pub wall_overruns: u64,
     pub max_tick_wall_us: u64,
+}
+
+/// Tick times in [`TickHistogram::BIN_US`] bins up to
+/// [`TickHistogram::MAX_US`], the rest in the last bin.
+#[derive(Debug, Clone)]
+pub struct TickHistogram {
+    bins: Vec<u64>,
+    count: u64,
+}
+
+impl Default for TickHistogram {
+    fn default() -> Self {
+        TickHistogram {
+            bins: vec![0; (Self::MAX_US / Self::BIN_US) as usize + 1],
+            count: 0,
+        }
+    }
+}
+
+impl TickHistogram {
+    pub const BIN_US: u64 = 5;
+    pub const MAX_US: u64 = 10_000;
+
+    pub fn add(&mut self, us: u64) {
+        let last = self.bins.len() - 1;
+        let i = usize::try_from(us / Self::BIN_US).map_or(last, |i| i.min(last));
+        self.bins[i] += 1;
+        self.count += 1;
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The upper edge of the bin holding the `q` quantile (0 ≤ q ≤ 1), µs:
+    /// at least that fraction of the ticks took no longer. 0 when empty;
+    /// [`TickHistogram::MAX_US`] and beyond report `MAX_US + BIN_US`.
+    pub fn quantile_us(&self, q: f64) -> u64 {
+        if self.count == 0 {
+            return 0;
+        }
+        let want = ((q.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (i, n) in self.bins.iter().enumerate() {
+            seen += n;
+            if seen >= want {
+                return (i as u64 + 1) * Self::BIN_US;
+            }
+        }
+        (self.bins.len() as u64) * Self::BIN_US
+    }
+}
+
+/// How many slow ticks [`LoopStats::slow_ticks`] keeps.
+pub const SLOW_TICKS_KEPT: usize = 16;
+
+/// One tick over the period: when, and its CPU time per part, µs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SlowTick {
+    pub t_us: u64,
+    /// The driver's command (the ground-station input and the commander).
+    pub command_us: u64,
+    /// Estimate, control law and mixer.
+    pub control_us: u64,
+    /// The actuator message to the simulator.
+    pub link_us: u64,
+    /// The `autopilot.csv` row.
+    pub log_us: u64,
+    /// The driver's after-tick (telemetry out).
+    pub after_us: u64,
+}
+
+impl std::fmt::Display for SlowTick {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "t={:.3}s command {} control {} link {} log {} after {}",
+            self.t_us as f64 * 1e-6,
+            self.command_us,
+            self.control_us,
+            self.link_us,
+            self.log_us,
+            self.after_us
+        )
+    }
 }
 
 /// This thread's CPU time, µs (CLOCK_THREAD_CPUTIME_ID; 0 if unavailable).
@@ -196,6 +291,7 @@ pub fn run(
         if let Some(cfg) = driver.take_config() {
             pilot.apply_config(&cfg);
         }
+        let cpu_commanded = thread_cpu_us();
         if cmd.done {
             send_poweroff(link)?;
             log.flush()?;
@@ -215,6 +311,7 @@ pub fn run(
         } else {
             pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
         };
+        let cpu_controlled = thread_cpu_us();
         let f_max = setup.rotor_max_n;
         let act = ActuatorMsg {
             time_us: t_us,
@@ -234,6 +331,7 @@ pub fn run(
             }
             return Err(e.into());
         }
+        let cpu_sent = thread_cpu_us();
         log.row(
             t_us,
             cmd.phase,
@@ -242,6 +340,7 @@ pub fn run(
             &out,
             pilot.healthy(t_us),
         )?;
+        let cpu_logged = thread_cpu_us();
         driver.after_tick(t_us, &cmd, &out);
         let period_us = setup.nominal_dt_s * 1e6;
         let wall_us = work_began.elapsed().as_micros() as u64;
@@ -250,11 +349,50 @@ pub fn run(
             stats.wall_overruns += 1;
         }
         let work_us = thread_cpu_us().saturating_sub(cpu_began);
-        stats.max_tick_us = stats.max_tick_us.max(work_us);
+        stats.tick_cpu.add(work_us);
+        if work_us > stats.max_tick_us {
+            stats.max_tick_us = work_us;
+            stats.max_tick_at_us = t_us;
+        }
         if work_us as f64 > period_us {
             stats.overruns += 1;
+            if stats.slow_ticks.len() < SLOW_TICKS_KEPT {
+                let d = |a: u64, b: u64| b.saturating_sub(a);
+                stats.slow_ticks.push(SlowTick {
+                    t_us,
+                    command_us: d(cpu_began, cpu_commanded),
+                    control_us: d(cpu_commanded, cpu_controlled),
+                    link_us: d(cpu_controlled, cpu_sent),
+                    log_us: d(cpu_sent, cpu_logged),
+                    after_us: d(cpu_logged, cpu_began + work_us),
+                });
+            }
         }
         stats.ticks += 1;
         stats.last_t_us = t_us;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TickHistogram;
+
+    #[test]
+    fn quantiles_are_bin_upper_edges() {
+        let mut h = TickHistogram::default();
+        assert_eq!(h.quantile_us(0.5), 0);
+        for us in 1..=1000 {
+            h.add(us);
+        }
+        assert_eq!(h.count(), 1000);
+        assert_eq!(h.quantile_us(0.5), 505); // the 500th, in [500, 505)
+        assert_eq!(h.quantile_us(0.999), 1000); // the 999th, in [995, 1000)
+        assert_eq!(h.quantile_us(1.0), 1005); // 1000 µs is in the [1000, 1005) bin
+        h.add(u64::MAX); // beyond the range: the last bin, no overflow
+        assert_eq!(
+            h.quantile_us(1.0),
+            TickHistogram::MAX_US + TickHistogram::BIN_US
+        );
+        assert_eq!(h.quantile_us(0.5), 505);
     }
 }

@@ -327,6 +327,21 @@ impl Session<'_> {
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
         driver.gcs.flush();
         eprintln!(
+            "autopilot: the longest tick ({} µs of CPU) began at t = {:.3} s",
+            stats.max_tick_us,
+            stats.max_tick_at_us as f64 * 1e-6
+        );
+        eprintln!(
+            "autopilot: tick CPU time median {} µs, 99th percentile {} µs, 99.9th {} µs ({} ticks)",
+            stats.tick_cpu.quantile_us(0.5),
+            stats.tick_cpu.quantile_us(0.99),
+            stats.tick_cpu.quantile_us(0.999),
+            stats.tick_cpu.count()
+        );
+        for t in &stats.slow_ticks {
+            eprintln!("autopilot: slow tick (CPU µs): {t}");
+        }
+        eprintln!(
             "autopilot: wall time per tick (with the host's preemption): {} over the period, longest {} µs",
             stats.wall_overruns, stats.max_tick_wall_us
         );

@@ -688,6 +688,9 @@ impl Gcs {
                 t.record(tlog::unix_us_now(), &f);
             }
         }
+        if let Some(t) = self.tlog.as_mut() {
+            t.hand_off();
+        }
     }
 
     /// Flushes the logs (at exit; `events.log` is flushed per line anyway).

@@ -149,10 +149,12 @@ impl Schedule {
             if s.1 > 0 && t_us >= s.2 {
                 out.push(s.0);
                 // Keep the phase, but never fall behind by more than one period.
+                // Saturating: an interval near u64::MAX (a GCS's huge
+                // SET_MESSAGE_INTERVAL, were it let through) means "never again".
                 s.2 = if s.2 == 0 || t_us - s.2 > s.1 {
-                    t_us + s.1
+                    t_us.saturating_add(s.1)
                 } else {
-                    s.2 + s.1
+                    s.2.saturating_add(s.1)
                 };
             }
         }
@@ -593,6 +595,13 @@ mod tests {
         assert!(s.set_interval(ATTITUDE_DATA::ID, 0.0));
         assert_eq!(s.interval_us(ATTITUDE_DATA::ID), Some(50_000));
         assert_eq!(s.interval_us(HEARTBEAT_DATA::ID), Some(1_000_000));
+        // A huge interval goes out once, then never, without overflow.
+        assert!(s.set_interval(ATTITUDE_DATA::ID, 1e30));
+        due.clear();
+        for t in [20_000_000u64, 20_002_000, u64::MAX - 1] {
+            s.due(t, &mut due);
+        }
+        assert_eq!(due.iter().filter(|&&d| d == ATTITUDE_DATA::ID).count(), 1);
     }
 
     #[test]

@@ -10,74 +10,216 @@
 //! The stamp is wall-clock on purpose: these tools show and align tlogs by
 //! real time. The log must never take the vehicle down, so write errors are
 //! counted ([`Tlog::errors`]), not returned, and nothing here panics.
+//!
+//! The control thread never touches the file: [`Tlog::record`] appends to a
+//! batch in memory, [`Tlog::hand_off`] (once per GCS pass, so a few times per
+//! tick) moves the batch to a writer thread, which owns the file. Under a
+//! flooding GCS the log runs at about 0.5 MB/s, and its synchronous writes
+//! inside the tick were measured to take 2.6-7 ms now and then (the flood
+//! test, `tests/flood.rs`). Emptied batches come back to be reused, so the
+//! steady state allocates nothing. If the disk stalls, batches queue up to
+//! [`Tlog::MAX_QUEUED_BYTES`]; beyond that a batch is dropped and counted as
+//! errors, not held in memory without bound. [`Tlog::flush`] and drop wait for
+//! the writer, so a clean exit (SIGINT, SIGTERM, a lost simulator) leaves
+//! every record on disk.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::{SystemTime, UNIX_EPOCH};
+
+/// What the control thread sends the writer.
+enum ToWriter {
+    /// Records to append (whole records, stamp and frame).
+    Batch(Vec<u8>),
+    /// Flush the file, then answer.
+    Flush(Sender<()>),
+}
+
+/// Counters shared with the writer thread.
+#[derive(Debug, Default)]
+struct Shared {
+    errors: AtomicU64,
+    queued_bytes: AtomicUsize,
+}
 
 /// An open `.tlog` being written.
 #[derive(Debug)]
 pub struct Tlog {
-    out: BufWriter<File>,
+    pending: Vec<u8>,
+    pending_records: u64,
+    to_writer: Option<Sender<ToWriter>>,
+    recycled: Receiver<Vec<u8>>,
+    writer: Option<JoinHandle<()>>,
+    shared: Arc<Shared>,
     path: PathBuf,
     records: u64,
-    errors: u64,
 }
 
 impl Tlog {
     /// The file name inside the log folder.
     pub const FILE_NAME: &'static str = "gcs.tlog";
+    /// Bytes handed to the writer and not yet written beyond which a batch is
+    /// dropped (counted as errors): a stalled disk must not grow the
+    /// vehicle's memory without bound. 16 MB is over 30 s of the flood test.
+    pub const MAX_QUEUED_BYTES: usize = 16 << 20;
 
-    /// Creates (truncating) `<dir>/gcs.tlog`, creating `dir` if needed.
+    /// Creates (truncating) `<dir>/gcs.tlog`, creating `dir` if needed, and
+    /// starts its writer thread.
     pub fn create(dir: &Path) -> io::Result<Tlog> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join(Self::FILE_NAME);
         let file = File::create(&path)?;
+        Self::with_file(file, path, 64 * 1024)
+    }
+
+    fn with_file(file: File, path: PathBuf, buffer: usize) -> io::Result<Tlog> {
+        let (to_writer, batches) = mpsc::channel::<ToWriter>();
+        let (give_back, recycled) = mpsc::channel::<Vec<u8>>();
+        let shared = Arc::new(Shared::default());
+        let writer = {
+            let shared = shared.clone();
+            let out = BufWriter::with_capacity(buffer, file);
+            std::thread::Builder::new()
+                .name("tlog".into())
+                .spawn(move || write_loop(out, &batches, &give_back, &shared))?
+        };
         Ok(Tlog {
-            out: BufWriter::with_capacity(64 * 1024, file),
+            pending: Vec::with_capacity(16 * 1024),
+            pending_records: 0,
+            to_writer: Some(to_writer),
+            recycled,
+            writer: Some(writer),
+            shared,
             path,
             records: 0,
-            errors: 0,
         })
     }
 
     /// Appends one record: `unix_us` then the frame as it went on the wire.
-    /// An empty frame is not a frame and is skipped. A failed write counts
-    /// one error (the record may then be partial: readers resynchronise on
-    /// the next magic byte).
+    /// An empty frame is not a frame and is skipped. Records reach the file
+    /// after the next [`Tlog::hand_off`].
     pub fn record(&mut self, unix_us: u64, frame: &[u8]) {
         if frame.is_empty() {
             return;
         }
-        let ok = self
-            .out
-            .write_all(&unix_us.to_be_bytes())
-            .and_then(|()| self.out.write_all(frame));
-        match ok {
-            Ok(()) => self.records += 1,
-            Err(_) => self.errors += 1,
+        self.pending.extend_from_slice(&unix_us.to_be_bytes());
+        self.pending.extend_from_slice(frame);
+        self.pending_records += 1;
+    }
+
+    /// Moves the records so far to the writer thread; never blocks.
+    pub fn hand_off(&mut self) {
+        if self.pending.is_empty() {
+            return;
+        }
+        let n = self.pending.len();
+        let queued = self.shared.queued_bytes.load(Ordering::Relaxed);
+        let Some(tx) = self.to_writer.as_ref() else {
+            return;
+        };
+        if queued.saturating_add(n) > Self::MAX_QUEUED_BYTES {
+            self.shared
+                .errors
+                .fetch_add(self.pending_records, Ordering::Relaxed);
+            self.pending.clear();
+            self.pending_records = 0;
+            return;
+        }
+        let next = self
+            .recycled
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(n.max(16 * 1024)));
+        let batch = std::mem::replace(&mut self.pending, next);
+        self.shared.queued_bytes.fetch_add(n, Ordering::Relaxed);
+        if tx.send(ToWriter::Batch(batch)).is_ok() {
+            self.records += self.pending_records;
+        } else {
+            // The writer is gone (it cannot panic, but if it did): count.
+            self.shared.queued_bytes.fetch_sub(n, Ordering::Relaxed);
+            self.shared
+                .errors
+                .fetch_add(self.pending_records, Ordering::Relaxed);
+        }
+        self.pending_records = 0;
+    }
+
+    /// Hands off what is pending and waits until the writer has written and
+    /// flushed it (at exit; a failure counts as an error).
+    pub fn flush(&mut self) {
+        self.hand_off();
+        let Some(tx) = self.to_writer.as_ref() else {
+            return;
+        };
+        let (done_tx, done_rx) = mpsc::channel();
+        if tx.send(ToWriter::Flush(done_tx)).is_ok() {
+            let _ = done_rx.recv();
         }
     }
 
-    /// Pushes buffered records to the file (counting a failure as an error).
-    pub fn flush(&mut self) {
-        if self.out.flush().is_err() {
-            self.errors += 1;
+    /// Records handed to the writer so far.
+    pub fn records(&self) -> u64 {
+        self.records
+    }
+
+    /// Records lost: failed writes or flushes, and batches dropped because
+    /// the writer fell [`Tlog::MAX_QUEUED_BYTES`] behind.
+    pub fn errors(&self) -> u64 {
+        self.shared.errors.load(Ordering::Relaxed)
+    }
+}
+
+/// The writer thread: appends batches, gives the emptied buffers back, and
+/// ends when the control side hangs up (after writing everything sent).
+fn write_loop(
+    mut out: BufWriter<File>,
+    batches: &Receiver<ToWriter>,
+    give_back: &Sender<Vec<u8>>,
+    shared: &Shared,
+) {
+    while let Ok(m) = batches.recv() {
+        match m {
+            ToWriter::Batch(mut b) => {
+                if out.write_all(&b).is_err() {
+                    shared.errors.fetch_add(1, Ordering::Relaxed);
+                }
+                shared.queued_bytes.fetch_sub(b.len(), Ordering::Relaxed);
+                b.clear();
+                let _ = give_back.send(b);
+            }
+            ToWriter::Flush(done) => {
+                if out.flush().is_err() {
+                    shared.errors.fetch_add(1, Ordering::Relaxed);
+                }
+                let _ = done.send(());
+            }
         }
+    }
+    if out.flush().is_err() {
+        shared.errors.fetch_add(1, Ordering::Relaxed);
     }
 }
 
 impl Drop for Tlog {
-    /// Flushes, and says on stderr if records were lost: nobody polls the
-    /// counters, and an incomplete tlog should not pass unnoticed.
+    /// Writes everything, stops the writer, and says on stderr if records
+    /// were lost: nobody polls the counters, and an incomplete tlog should
+    /// not pass unnoticed.
     fn drop(&mut self) {
-        self.flush();
-        if self.errors > 0 {
+        self.hand_off();
+        self.to_writer = None; // hang up: the writer drains and ends
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
+        let errors = self.errors();
+        if errors > 0 {
             eprintln!(
-                "autopilot: {}: {} write(s) failed ({} records written)",
+                "autopilot: {}: {} write(s) failed ({} records handed to the writer)",
                 self.path.display(),
-                self.errors,
+                errors,
                 self.records
             );
         }
@@ -179,6 +321,9 @@ mod tests {
                 let mut frame = Vec::new();
                 mavlink::write_v2_msg(&mut frame, header(i as u8), m).unwrap();
                 log.record(t0 + i as u64 * 1000, &frame);
+                if i == 1 {
+                    log.hand_off(); // records span several batches
+                }
             }
             // A MAVLink 1 frame too (old GCSs send them; we log what came in).
             let mut v1 = Vec::new();
@@ -188,9 +333,9 @@ mod tests {
             let mut v2 = Vec::new();
             mavlink::write_v2_msg(&mut v2, header(10), &msgs[1]).unwrap();
             log.record(t0 + 7000, &v2);
-            assert_eq!(log.records, 5);
             log.flush();
-            assert_eq!(log.errors, 0);
+            assert_eq!(log.records(), 5);
+            assert_eq!(log.errors(), 0);
             assert_eq!(log.path, dir.join("gcs.tlog"));
             log.path.clone()
         }; // dropped: flushed
@@ -229,18 +374,13 @@ mod tests {
         let Ok(file) = File::options().write(true).open("/dev/full") else {
             return; // not on this system
         };
-        let mut log = Tlog {
-            out: BufWriter::with_capacity(16, file),
-            path: PathBuf::from("/dev/full"),
-            records: 0,
-            errors: 0,
-        };
+        let mut log = Tlog::with_file(file, PathBuf::from("/dev/full"), 16).unwrap();
         for _ in 0..4 {
             log.record(1, &[0u8; 32]); // larger than the buffer: written through
+            log.hand_off();
         }
         log.flush();
-        assert!(log.errors >= 4, "errors {}", log.errors);
-        assert_eq!(log.records, 0);
+        assert!(log.errors() >= 4, "errors {}", log.errors());
     }
 
     #[test]
