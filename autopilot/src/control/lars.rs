@@ -392,15 +392,29 @@ mod tests {
     fn tilt_is_limited() {
         let mut c = lars();
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
-        let out = c
-            .update(
-                &s,
-                &FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0),
-                0.002,
-            )
-            .unwrap();
+        let far = FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0);
+        // The first command is slewed from the measured (level) tilt: at most
+        // tilt_rate_max · dt per axis.
+        let out = c.update(&s, &far, 0.002).unwrap();
+        let step = LarsConfig::default().tilt_rate_max * 0.002;
+        assert!(
+            out.xi_desired.x.abs() <= step + 1e-12,
+            "{:?}",
+            out.xi_desired
+        );
+        assert!(
+            out.xi_desired.y.abs() <= step + 1e-12,
+            "{:?}",
+            out.xi_desired
+        );
+        assert!(out.limited);
+        // Slewed up to the tilt limit (tan 35° / 1.5 per s ≈ 0.47 s), it stays there.
+        let mut out = out;
+        for _ in 0..500 {
+            out = c.update(&s, &far, 0.002).unwrap();
+        }
         let tilt = out.xi_desired.x.hypot(out.xi_desired.y).atan().to_degrees();
-        assert!((tilt - 35.0).abs() < 1e-9 && out.limited);
+        assert!((tilt - 35.0).abs() < 1e-9 && out.limited, "tilt {tilt}");
     }
 
     #[test]
