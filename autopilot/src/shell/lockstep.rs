@@ -74,6 +74,12 @@ pub struct LoopStats {
     /// this thread's CPU time: the deadline misses the autopilot's work would
     /// cause on a dedicated core (time spent waiting for a core is the host's).
     pub overruns: u64,
+    /// Control ticks missed in simulation time: IMU samples more than 1.5
+    /// periods after the previous one (each such gap counts the periods it
+    /// skipped). The lockstep deadline: in lockstep every sample is answered
+    /// before the simulator steps on, so this is 0 whatever the ground
+    /// stations do; a non-zero count means the loop fell out of lockstep.
+    pub missed_ticks: u64,
     /// The longest tick's work, CPU µs.
     pub max_tick_us: u64,
     /// When it happened, simulation µs (to find its cause in the logs).
@@ -139,6 +145,18 @@ impl TickHistogram {
             }
         }
         (self.bins.len() as u64) * Self::BIN_US
+    }
+}
+
+/// Control periods skipped between two IMU samples at `prev_us` and `t_us`
+/// ([`LoopStats::missed_ticks`]): 0 for a gap up to 1.5 periods, else the
+/// whole periods in the gap less the one that was flown.
+pub fn missed_between(prev_us: u64, t_us: u64, period_us: f64) -> u64 {
+    let gap_us = t_us.saturating_sub(prev_us) as f64;
+    if period_us > 0.0 && gap_us > 1.5 * period_us {
+        ((gap_us / period_us).round() as u64).saturating_sub(1)
+    } else {
+        0
     }
 }
 
@@ -305,6 +323,9 @@ pub fn run(
             Some(p) if t_us > p && t_us - p <= 100_000 => (t_us - p) as f64 * 1e-6,
             _ => setup.nominal_dt_s,
         };
+        if let Some(p) = prev_t_us {
+            stats.missed_ticks += missed_between(p, t_us, setup.nominal_dt_s * 1e6);
+        }
         prev_t_us = Some(t_us);
         let out = if cmd.armed && cmd.descend_blind {
             pilot.control_blind_descent(t_us, crate::commander::BLIND_DESCENT_MPS, dt_s)
@@ -375,7 +396,24 @@ pub fn run(
 
 #[cfg(test)]
 mod tests {
-    use super::TickHistogram;
+    use super::{missed_between, TickHistogram};
+
+    #[test]
+    fn missed_ticks_count_the_skipped_periods() {
+        assert_eq!(missed_between(0, 2000, 2000.0), 0);
+        assert_eq!(
+            missed_between(0, 2900, 2000.0),
+            0,
+            "jitter within half a period"
+        );
+        assert_eq!(missed_between(0, 4000, 2000.0), 1);
+        assert_eq!(missed_between(0, 10_000, 2000.0), 4);
+        assert_eq!(
+            missed_between(5000, 4000, 2000.0),
+            0,
+            "time going back is no gap"
+        );
+    }
 
     #[test]
     fn quantiles_are_bin_upper_edges() {

@@ -6,6 +6,7 @@ pub mod child;
 pub mod gcs;
 pub mod lockstep;
 pub mod logs;
+pub mod memlock;
 pub mod reference;
 pub mod serve;
 pub mod session;

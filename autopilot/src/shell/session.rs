@@ -212,6 +212,12 @@ impl Session<'_> {
         stats: &mut LoopStats,
     ) -> Result<LoopEnd, ShellError> {
         let mut log = AutopilotLog::create(&r.log_dir)?;
+        match super::memlock::lock() {
+            Ok(_) => {}
+            Err(why) => eprintln!(
+                "autopilot: warning: cannot lock memory (mlockall: {why}); page faults may slow control ticks"
+            ),
+        }
         let setup = LoopSetup {
             rotor_max_n: self.cfg.sim.vehicle.rotor_max_n,
             nominal_dt_s: 1.0 / self.cfg.autopilot.control_rate_hz,
@@ -330,6 +336,10 @@ impl Session<'_> {
             "autopilot: the longest tick ({} µs of CPU) began at t = {:.3} s",
             stats.max_tick_us,
             stats.max_tick_at_us as f64 * 1e-6
+        );
+        eprintln!(
+            "autopilot: lockstep: {} ticks missed in simulation time",
+            stats.missed_ticks
         );
         eprintln!(
             "autopilot: tick CPU time median {} µs, 99th percentile {} µs, 99.9th {} µs ({} ticks)",
