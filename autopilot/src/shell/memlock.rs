@@ -3,11 +3,14 @@
 //! `mlockall` at start-up).
 //!
 //! Why: a page the kernel pages out (its own reclaim, or a memory daemon such
-//! as DAMON's `pageout` scheme on this project's CI VMs) faults back in on its
-//! next use, inside whatever tick touches it. The flood test
-//! (`tests/flood.rs`) measured single ticks of 2-280 ms of CPU time that way,
-//! in code paths a tick uses rarely (a ground-station handler, a log write),
-//! while a probe looping on the same few pages never saw one.
+//! as the DAMON `pageout` scheme running on this project's CI VMs, which
+//! refaults file pages all the time) faults back in on its next use, inside
+//! whatever tick touches it, and code paths a tick uses rarely (a
+//! ground-station handler) are the cold ones. A precaution: the slow ticks
+//! the flood test measured on these VMs turned out to be the host's (a
+//! fixed-work probe beside the vehicle sees them at the same rate, with
+//! the memory locked or not; `tests/flood.rs`), so locking is not shown to
+//! change them here.
 //!
 //! Best effort: without the privilege or the RLIMIT_MEMLOCK to lock
 //! everything, the vehicle flies anyway and says so once on stderr.
