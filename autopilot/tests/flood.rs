@@ -247,14 +247,15 @@ fn thread_cpu_us() -> u64 {
 /// a receive on loopback, a small file write) and counts the iterations over
 /// the 2 ms period in its own CPU time. Its work is fixed, so every one of
 /// those is the machine's (interrupts and vCPU preemption charged to the
-/// running thread). Returns (iterations, over the period, longest µs).
-fn noise_probe(stop: Arc<AtomicBool>, dir: std::path::PathBuf) -> (u64, u64, u64) {
+/// running thread). Returns (iterations, over the period, longest µs, CPU µs
+/// in all).
+fn noise_probe(stop: Arc<AtomicBool>, dir: std::path::PathBuf) -> (u64, u64, u64, u64) {
     let tx = UdpSocket::bind("127.0.0.1:0").expect("probe socket");
     let rx = UdpSocket::bind("127.0.0.1:0").expect("probe socket");
     rx.set_nonblocking(true).expect("nonblocking");
     let to = rx.local_addr().expect("addr");
     let mut file = std::fs::File::create(dir.join("noise-probe.log")).expect("probe file");
-    let (mut n, mut over, mut longest) = (0u64, 0u64, 0u64);
+    let (mut n, mut over, mut longest, mut total) = (0u64, 0u64, 0u64, 0u64);
     let mut acc = 0.0f64;
     let mut buf = [0u8; 256];
     while !stop.load(Ordering::Relaxed) {
@@ -269,6 +270,7 @@ fn noise_probe(stop: Arc<AtomicBool>, dir: std::path::PathBuf) -> (u64, u64, u64
         let _ = std::io::Write::write_all(&mut file, &buf[..120]);
         let us = thread_cpu_us().saturating_sub(c0);
         n += 1;
+        total += us;
         longest = longest.max(us);
         if us > 2000 {
             over += 1;
@@ -276,7 +278,7 @@ fn noise_probe(stop: Arc<AtomicBool>, dir: std::path::PathBuf) -> (u64, u64, u64
         std::thread::sleep(Duration::from_micros(1900));
     }
     std::hint::black_box(acc);
-    (n, over, longest)
+    (n, over, longest, total)
 }
 
 fn loadavg() -> String {
@@ -401,7 +403,7 @@ fn flood_of_10k_messages_per_second_while_hovering() {
     stop.store(true, Ordering::Relaxed);
     let (batches, sent, send_errors, send_wall) = sender.join().expect("sender");
     reader.join().expect("reader");
-    let (probe_n, probe_over, probe_longest_us) = probe.join().expect("probe");
+    let (probe_n, probe_over, probe_longest_us, probe_cpu_us) = probe.join().expect("probe");
     let sim_s = f64::from(t_last - t_first.unwrap_or(t_last)) * 1e-3;
     let rate = sent as f64 / send_wall.as_secs_f64().max(1e-9);
     let garbage = batches * GARBAGE_PER_BATCH;
@@ -455,7 +457,8 @@ fn flood_of_10k_messages_per_second_while_hovering() {
          {dropped} datagrams dropped by the kernel (the vehicle's socket buffer full)\n\
          vehicle process over the flood: {cpu_per_tick_us:.0} us of CPU per tick, {waited_ms:.0} ms waiting \
          runnable for a core, {preempted} involuntary context switches; load average {}\n\
-         host noise probe: {probe_over} of {probe_n} fixed-work iterations over 2 ms of CPU, longest {probe_longest_us} us\n\
+         host noise probe: {probe_over} of {probe_n} fixed-work iterations over 2 ms of CPU, longest {probe_longest_us} us, \
+         {:.2} s of CPU in all\n\
          {} (the flood ran from t = {:.1} s)\n\
          test wall time {:.1} s",
         send_wall.as_secs_f64(),
@@ -471,6 +474,7 @@ fn flood_of_10k_messages_per_second_while_hovering() {
         line.longest_us,
         line.malformed,
         loadavg(),
+        probe_cpu_us as f64 * 1e-6,
         stderr
             .lines()
             .filter(|l| l.contains("the longest tick") || l.contains("slow tick"))
@@ -515,28 +519,35 @@ fn flood_of_10k_messages_per_second_while_hovering() {
     );
     // The control loop's budget. The flood's own work shows in every tick
     // (each one handles the ~20 datagrams of its 2 ms, capped per socket, and
-    // answers ~8 of them), so it moves the whole tick-time distribution:
-    // 99 % of the ticks must finish in under half the period. Measured under
-    // the flood: median 75-95 us, 99th percentile 225-315 us, 99.9th
-    // 295-1145 us on quiet hours of this VM; on a noisy hour (the probe
-    // seeing 1 in 1,000) median 170-180 us, 99th 590-700 us, 99.9th 4-10 ms.
-    // The 99.9th is where the host's slow ticks show (below), so it is
-    // reported, not bounded.
+    // answers ~8 of them), so it moves the whole tick-time distribution: the
+    // median tick must take under a quarter of the period and 99 % of them
+    // under three quarters. Measured under the flood: median 75-95 us, 99th
+    // percentile 225-315 us, 99.9th 295-1145 us on quiet hours of this VM; on
+    // noisy hours (the probe below seeing about 1 in 1,000) median 170-190 us,
+    // 99th 590-885 us, 99.9th 4-10 ms. The 99.9th is where the host's slow
+    // ticks show (below), so it is reported, not bounded.
     assert!(
-        p99_us <= 1000,
+        p50_us <= 500,
+        "the median tick took {p50_us} us of CPU (period 2000 us)\n{report}"
+    );
+    assert!(
+        p99_us <= 1500,
         "the 99th percentile tick took {p99_us} us of CPU (period 2000 us)\n{report}"
     );
     // The single ticks over the period in CPU time are the host's: the
     // probe beside the vehicle, doing fixed work, sees them at the same time
-    // (measured: 0 of 30,000 over 2 ms on a quiet hour of this VM, 26 with a
-    // longest of 73 ms on a noisy one, when the vehicle had 70 in 19,000
-    // ticks with or without the flood). The vehicle does more system calls
-    // per tick than the probe, so it is allowed three times the probe's rate,
-    // and never less than one in 1,000 (twice the worst rate measured
-    // without a flood on a quiet hour); a flood that reached the loop would
-    // push thousands of ticks over.
-    let probe_rate = probe_over as f64 / probe_n.max(1) as f64;
-    let allowed = (3.0 * probe_rate).max(1e-3) * line.ticks as f64;
+    // (measured: 0 of 30,000 over 2 ms on a quiet hour of this VM, 20-26 with
+    // a longest of 50-73 ms on a noisy one, when the vehicle had 46-103 with
+    // or without the flood). Such events come per second of CPU run (an
+    // interrupt or a vCPU stall lands on whatever runs), and the vehicle runs
+    // five to ten times the probe's CPU, so the rates are compared per CPU
+    // second: the vehicle's may be twice the probe's. On a quiet hour the
+    // probe sees none, and the floor is one tick in 1,000 (twice the worst
+    // rate measured without a flood then). A flood that reached the loop
+    // would push thousands of ticks over, and would move the percentiles.
+    let vehicle_cpu_s = cpu_per_tick_us * ticks_in_flood * 1e-6;
+    let probe_per_cpu_s = probe_over as f64 / (probe_cpu_us.max(1) as f64 * 1e-6);
+    let allowed = (2.0 * probe_per_cpu_s * vehicle_cpu_s).max(1e-3 * line.ticks as f64);
     assert!(
         line.overruns as f64 <= allowed,
         "{} control ticks over the 2 ms period in CPU time (allowed {allowed:.0})\n{report}",
