@@ -37,9 +37,9 @@ Timeline (section V and V-B; the paper's times for LARS in brackets):
  5. "at t = 115 s the Qball is commanded to return to (0.4, 0, 0.5), resulting in a jump in
     errors due to the step command ... the height error does not increase, as expected due to
     the LARS control design" [115 s]. From our tangent point (1.4, 0.5, z_d) that step is
-    (-1, -0.5) m. test_table6_return_step flies exactly that step for both controllers (LARS
-    used to flip on it: its tilt command is now slewed, LARS_TILT_RATE, docs/model.md); the
-    timeline tests return with DO_REPOSITION (the vehicle's smooth transfer);
+    (-1, -0.5) m, flown here as a step of the streamed set-point (LARS used to flip on it:
+    its tilt command is now slewed, LARS_TILT_RATE, docs/model.md); test_table6_return_step
+    flies the same step from a hover and bounds its tilt;
  6. land: NAV_LAND, wait for ON_GROUND and the disarm.
 
 Frames: set-points are stated in the world frame (x North, y West, z Up) and go through
@@ -244,26 +244,22 @@ def fly_table6(v: Vehicle, controller: str, z_d: float) -> Table6Run:
     v.wait_sim(TANGENT_HOLD_S - 3.0)
     v.wait_position(world_to_ned(tangent), hover_tol, timeout_s=3.0, hold_s=2.0)
 
-    # 5. Return to (0.4, 0, z_d). The paper steps the set-point back; from the tangent point
-    #    that is a (-1, -0.5) m step, flown by test_table6_return_step below. Here the return
-    #    is the vehicle's own: DO_REPOSITION, a smooth transfer at MPC_XY_CRUISE.
-    result = v.command_int(
-        mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_LOCAL_NED, -1, 1, 0, NAN, round(n * 1e4), round(e * 1e4), d
-    )
-    assert result == mavlink.MAV_RESULT_ACCEPTED, f"DO_REPOSITION (return): {result_name(result)}"
-    stream = v.stop_stream()
-    run.stream_max_gap_ms = stream.max_gap_ms
+    # 5. Return to (0.4, 0, z_d) as the paper did: the set-point steps back, a (-1, -0.5) m
+    #    step from the tangent point, still in OFFBOARD (test_table6_return_step flies the
+    #    same step from a hover and bounds its tilt).
+    v.start_stream(lambda _t: Setpoint(pos=sp, yaw=0.0), STREAM_HZ)
     run.phases["return"] = v.sim_time_s
-    v.wait_mode("LOITER", timeout=5)
     with v.collect(("LOCAL_POSITION_NED",)) as c:
         v.wait_position(world_to_ned(sp), hover_tol, timeout_s=20, hold_s=3.0)
     _, p = c.positions_world()
     run.return_max_height_err_m = float(np.abs(p[:, 2] - z_d).max())
 
-    # 6. Land where it is.
+    # 6. Land where it is (NAV_LAND leaves OFFBOARD; then the stream stops).
     v.command_ok(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
     run.phases["land"] = v.sim_time_s
     v.wait_mode("LAND", timeout=5)
+    stream = v.stop_stream()
+    run.stream_max_gap_ms = stream.max_gap_ms
     v.wait_landed(timeout=60)
     run.phases["landed"] = v.sim_time_s
     assert not any(sev <= mavlink.MAV_SEVERITY_CRITICAL for _, sev, _ in v.statustexts), (
