@@ -47,7 +47,8 @@
 
 mod common;
 
-use common::{exit_line, patched_v2, v2_frame, Gcs, VehicleOpts};
+use autopilot::shell::lockstep::thread_cpu_us;
+use common::{exit_line, integers_in, patched_v2, v2_frame, Gcs, VehicleOpts};
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
 use rand::{Rng, SeedableRng};
@@ -160,12 +161,7 @@ fn proc_stat(pid: u32) -> Option<ProcStat> {
 /// `autopilot: wall time per tick (with the host's preemption): N over the
 /// period, longest X µs`: (N, X).
 fn wall_line(stderr: &str) -> Option<(u64, u64)> {
-    let line = stderr.lines().find(|l| l.contains("wall time per tick"))?;
-    let n: Vec<u64> = line
-        .split(|c: char| !c.is_ascii_digit())
-        .filter_map(|t| t.parse().ok())
-        .collect();
-    match n[..] {
+    match integers_in(stderr, "wall time per tick")?[..] {
         [over, longest] => Some((over, longest)),
         _ => None,
     }
@@ -174,26 +170,17 @@ fn wall_line(stderr: &str) -> Option<(u64, u64)> {
 /// `autopilot: tick CPU time median A µs, 99th percentile B µs, 99.9th C µs`:
 /// (A, B, C).
 fn percentile_line(stderr: &str) -> Option<(u64, u64, u64)> {
-    let line = stderr
-        .lines()
-        .find(|l| l.contains("tick CPU time median"))?;
-    let n: Vec<u64> = line
-        .split(|c: char| !c.is_ascii_digit())
-        .filter_map(|t| t.parse().ok())
-        .collect();
-    match n[..] {
-        [p50, 99, p99, 99, 9, p999, _ticks] => Some((p50, p99, p999)),
+    match integers_in(stderr, "tick CPU time median")?[..] {
+        [p50, 99, p99, p999, _ticks] => Some((p50, p99, p999)),
         _ => None,
     }
 }
 
 /// `autopilot: lockstep: N ticks missed in simulation time`: N.
 fn missed_line(stderr: &str) -> Option<u64> {
-    let line = stderr
-        .lines()
-        .find(|l| l.contains("ticks missed in simulation time"))?;
-    line.split(|c: char| !c.is_ascii_digit())
-        .find_map(|t| t.parse().ok())
+    integers_in(stderr, "ticks missed in simulation time")?
+        .first()
+        .copied()
 }
 
 /// The kernel's drop count of the UDP socket bound to `port` (/proc/net/udp,
@@ -227,19 +214,6 @@ fn lower_priority() {
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .status();
-}
-
-/// This thread's CPU time, µs (CLOCK_THREAD_CPUTIME_ID).
-fn thread_cpu_us() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec through a valid pointer.
-    if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } != 0 {
-        return 0;
-    }
-    (ts.tv_sec as u64) * 1_000_000 + (ts.tv_nsec as u64) / 1000
 }
 
 /// The host's noise, measured beside the vehicle: a thread that does, every

@@ -195,7 +195,8 @@ impl std::fmt::Display for SlowTick {
 }
 
 /// This thread's CPU time, µs (CLOCK_THREAD_CPUTIME_ID; 0 if unavailable).
-fn thread_cpu_us() -> u64 {
+/// Public for the flood test's host-noise probe, which must measure the same way.
+pub fn thread_cpu_us() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,

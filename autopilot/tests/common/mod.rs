@@ -1070,14 +1070,21 @@ pub struct ExitLine {
     pub unsigned: u64,
 }
 
+/// The integers of the first line of `stderr` containing `marker`, in order
+/// (decimals such as "2.0" or "99.9" are skipped), if there is such a line.
+pub fn integers_in(stderr: &str, marker: &str) -> Option<Vec<u64>> {
+    let line = stderr.lines().find(|l| l.contains(marker))?;
+    Some(
+        line.split(|c: char| !c.is_ascii_digit() && c != '.')
+            .filter(|t| !t.is_empty() && !t.contains('.'))
+            .filter_map(|t| t.parse().ok())
+            .collect(),
+    )
+}
+
 /// The exit line in `stderr`, if there is one.
 pub fn exit_line(stderr: &str) -> Option<ExitLine> {
-    let line = stderr.lines().find(|l| l.contains("control ticks"))?;
-    let n: Vec<u64> = line
-        .split(|c: char| !c.is_ascii_digit() && c != '.')
-        .filter(|t| !t.is_empty() && !t.contains('.'))
-        .filter_map(|t| t.parse().ok())
-        .collect();
+    let n = integers_in(stderr, "control ticks")?;
     match n[..] {
         [ticks, overruns, longest_us, malformed, unsigned] => Some(ExitLine {
             ticks,
