@@ -114,8 +114,22 @@ fn get_interval(g: &mut Gcs, id: u32) -> (Option<MavResult>, Option<i32>) {
 fn default_rates_on_sim_time() {
     let mut g = vehicle("tel-rates", "1");
     let wall0 = Instant::now();
-    // 4.5 s: at least two of the 0.5 Hz messages, so each has an interval.
-    let got = g.pump(Duration::from_millis(4500));
+    // 4.5 s of simulation time (the vehicle's clock, from ATTITUDE): at least
+    // two of the 0.5 Hz messages, so each has an interval. Pumped by sim time,
+    // not wall time: on a loaded host the simulation may run a little slow,
+    // and 4.5 s of wall time could then hold only one of them.
+    let span_ms = |got: &[MavMessage]| {
+        let mut tb = got.iter().filter_map(|m| match m {
+            MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+            _ => None,
+        });
+        let first = tb.next();
+        first.map_or(0, |f| tb.next_back().unwrap_or(f) - f)
+    };
+    let mut got = Vec::new();
+    while span_ms(&got) < 4500 && wall0.elapsed() < Duration::from_secs(15) {
+        got.extend(g.pump(Duration::from_millis(100)));
+    }
     let wall_s = wall0.elapsed().as_secs_f64();
     let r = rates(&got);
     let want: [(&str, f64); 16] = [
@@ -138,7 +152,7 @@ fn default_rates_on_sim_time() {
     ];
     for (name, hz) in want {
         let (n, got_hz) = r.get(name).copied().unwrap_or((0, 0.0));
-        assert!(n >= 2, "{name}: {n} received in 4.5 s");
+        assert!(n >= 2, "{name}: {n} received in 4.5 s of simulation time");
         assert!(
             (got_hz - hz).abs() <= 0.3 * hz,
             "{name}: {got_hz:.2} Hz ({n} messages), default {hz} Hz"
