@@ -150,6 +150,10 @@ enum Cmd {
         mission: PathBuf,
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        /// Also fly rounds of N flights at once and report each one's speed
+        /// against the solo median (the link in company).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        parallel: usize,
         #[arg(long, default_value = "logs/bench")]
         log_root: PathBuf,
         #[arg(long)]
@@ -372,88 +376,26 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         Cmd::BenchLink {
             mission,
             runs,
+            parallel,
             log_root,
             json,
         } => {
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
-            let median = |mut v: Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            let args = shell::bench::BenchArgs {
+                mission,
+                runs,
+                parallel,
+                log_root,
+                config: cli.config.clone(),
             };
-            let session = shell::session::Session {
-                cfg: &cfg,
-                config_path: cli.config.as_deref(),
-                instance: 0,
-                speed: shell::Speed::Max,
-                seed: 1,
-                log_root: &log_root,
-                sim: None,
-                gcs_links: None,
-                gcs_tcp_port: None,
-                param_file: None,
-                signing_key: None,
-            };
-            let mut rtf = Vec::new();
-            let mut peaks = (0u64, 0u64);
-            for _ in 0..runs.max(1) {
-                match session.fly_report(&file).map_err(|e| e.to_string())? {
-                    Ok(run) => {
-                        rtf.push(run.output.real_time_factor);
-                        peaks.0 = peaks.0.max(run.autopilot_peak_kb.unwrap_or(0));
-                        peaks.1 = peaks.1.max(run.sitl_peak_kb.unwrap_or(0));
-                    }
-                    Err(code) => return Ok(code),
-                }
-            }
-            let mut inproc = Vec::new();
-            for _ in 0..runs.max(1) {
-                let t0 = Instant::now();
-                let r = fly::fly(&cfg, &file, 1, |_| {}).map_err(|e| e.to_string())?;
-                inproc.push(r.sim_time_s / t0.elapsed().as_secs_f64().max(1e-9));
-            }
-            // The link busy-polls at --speed max: measure the round trip the same way.
-            let spin = Some(std::time::Duration::from_millis(2));
-            let rtt = |kind: &str, spin| {
-                simlink::transport::measure_round_trip_with(kind, 2000, spin)
-                    .map(|d| d.as_secs_f64())
-                    .unwrap_or(f64::NAN)
-            };
-            let (rtt_unix, rtt_tcp, rtt_blocking) =
-                (rtt("unix", spin), rtt("tcp", spin), rtt("unix", None));
-            let exchanges = cfg.sim.sensors.imu_rate_hz;
-            let bound = 1.0 / (exchanges * rtt_unix);
-            let two = median(rtf.clone());
-            let one = median(inproc);
-            let v = serde_json::json!({
-                "mission": file.name, "runs": runs, "two_process_rtf_median": two, "two_process_rtf_runs": rtf,
-                "in_process_rtf_median": one, "rtt_unix_us": rtt_unix * 1e6, "rtt_tcp_us": rtt_tcp * 1e6,
-                "rtt_unix_blocking_us": rtt_blocking * 1e6, "exchanges_per_sim_s": exchanges, "transport_bound_rtf": bound, "fraction_of_bound": two / bound,
-                "peak_rss_kb": {"autopilot": peaks.0, "sitl": peaks.1},
-            });
+            shell::bench::ensure_dir(&args.log_root)?;
+            let report = shell::bench::run(&cfg, &args)?;
             if json {
                 out!(
                     "{}",
-                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+                    serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
                 );
             } else {
-                out!(
-                    "{} (two processes, lockstep, Unix socket, --speed max), {} runs",
-                    file.name,
-                    runs
-                );
-                out!("  real-time factor: median {two:.0}x  runs {rtf:.0?}");
-                out!(
-                    "  in-process real-time factor: median {one:.0}x (ratio {:.1})",
-                    one / two
-                );
-                out!(
-                    "  loopback round trip (busy-polled as the link is): unix {:.1} µs, tcp {:.1} µs; blocking unix {:.1} µs",
-                    rtt_unix * 1e6,
-                    rtt_tcp * 1e6,
-                    rtt_blocking * 1e6
-                );
-                out!("  bound: 1 / ({exchanges} exchanges/s × {:.1} µs) = {bound:.0}x; achieved {:.0} % of it", rtt_unix * 1e6, 100.0 * two / bound);
-                out!("  peak RSS: autopilot {} kB, sitl {} kB", peaks.0, peaks.1);
+                out_part!("{}", report.to_text());
             }
             Ok(ExitCode::SUCCESS)
         }

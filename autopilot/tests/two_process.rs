@@ -98,6 +98,16 @@ fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
 fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
     use std::io::BufRead;
     require_sitl();
+    // A free ground-station TCP port of our own: the default 5760 is shared by
+    // every test binary running beside this one.
+    let tcp = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port().to_string())
+        .expect("a free TCP port");
+    let mut args: Vec<&str> = extra.to_vec();
+    if !extra.contains(&"--tcp") {
+        args.extend(["--tcp", &tcp]);
+    }
     let mut child = Command::new(autopilot_bin())
         .args([
             "sitl",
@@ -106,7 +116,7 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
             "--log-root",
             &logs.display().to_string(),
         ])
-        .args(extra)
+        .args(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -115,6 +125,8 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
     let stderr = child.stderr.take().expect("piped stderr");
     let guard = Guard(Some(child));
     let (tx, rx) = std::sync::mpsc::channel();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let lines = seen.clone();
     std::thread::spawn(move || {
         for line in std::io::BufReader::new(stderr)
             .lines()
@@ -123,12 +135,15 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
             if line.contains(" up (") {
                 let _ = tx.send(());
             }
+            if let Ok(mut v) = lines.lock() {
+                v.push(line);
+            }
         }
     });
-    assert!(
-        rx.recv_timeout(Duration::from_secs(20)).is_ok(),
-        "autopilot sitl never came up"
-    );
+    if rx.recv_timeout(Duration::from_secs(20)).is_err() {
+        let said = seen.lock().map(|v| v.join("\n")).unwrap_or_default();
+        panic!("autopilot sitl never came up; its stderr:\n{said}");
+    }
     let sitl = pid_children(pid).first().copied().unwrap_or(0);
     assert!(sitl != 0, "no sitl child");
     // Fly a little simulated time.

@@ -2,6 +2,7 @@
 //! lockstep, the `sitl` child process, signals, logs and the ground-station
 //! heartbeat. Everything here is I/O around the pure core in the library.
 
+pub mod bench;
 pub mod child;
 pub mod gcs;
 pub mod lockstep;

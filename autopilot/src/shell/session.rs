@@ -188,10 +188,9 @@ impl Session<'_> {
             }
         };
         if self.speed == Speed::Max {
-            // Lockstep as fast as possible: never sleep between steps (see
-            // simlink::Link::set_busy_poll); 200 µs of spinning (a step's round
-            // trip is ~10-20 µs), then block, so a busy machine is not made worse.
-            link.set_busy_poll(Some(Duration::from_micros(200)))?;
+            // Lockstep as fast as possible: spin, yield, then block (see
+            // simlink::transport::wait), so a busy machine is not made worse.
+            link.set_busy_poll(Some(simlink::transport::LOCKSTEP_SPIN))?;
         }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);

@@ -136,9 +136,6 @@ fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
 /// ground station's stream.
 const PACE_SLACK: Duration = Duration::from_millis(50);
 
-/// Spin budget of a busy-polled read before backing off, at `--speed max`.
-const BUSY_POLL: std::time::Duration = std::time::Duration::from_micros(200);
-
 pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     let endpoint: Endpoint = match opts.listen.parse() {
         Ok(e) => e,
@@ -239,7 +236,7 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     drop(listener);
     // As fast as possible: busy-poll the link (see simlink::Link::set_busy_poll).
     if opts.speed == Speed::Max {
-        if let Err(e) = link.set_busy_poll(Some(BUSY_POLL)) {
+        if let Err(e) = link.set_busy_poll(Some(simlink::transport::LOCKSTEP_SPIN)) {
             eprintln!("sitl: warning: busy polling unavailable ({e}); using blocking reads");
         }
     }
