@@ -28,7 +28,6 @@
 use crate::flat::{FlatOutput, Trajectory};
 use crate::validate::{positive, PlanError};
 use nalgebra::Vector3;
-use std::f64::consts::{PI, TAU};
 
 /// Peak speed of a rest-to-rest quintic, in units of d/T: 30τ²(1−τ)² at τ = ½.
 pub const QUINTIC_PEAK_SPEED: f64 = 1.875;
@@ -122,10 +121,8 @@ pub struct Transfer {
     to: FlatOutput,
 }
 
-/// `angle` wrapped to [−π, π).
-pub fn wrap_pi(angle: f64) -> f64 {
-    (angle + PI).rem_euclid(TAU) - PI
-}
+/// An angle wrapped to (−π, π] (the one definition, in `qball`).
+pub use qball::wrap_pi;
 
 impl Transfer {
     /// Transfer from `from` to `to` over `duration_s` (> 0, finite).
@@ -272,6 +269,7 @@ impl Trajectory for Transfer {
 mod tests {
     use super::*;
     use crate::trajectory::testutil::{check_fd, times, Bounds};
+    use std::f64::consts::TAU;
 
     fn state(p: [f64; 3], v: [f64; 3], a: [f64; 3], yaw: [f64; 3]) -> FlatOutput {
         FlatOutput {

@@ -14,6 +14,7 @@ pub mod so3;
 
 pub use airframe::Airframe;
 pub use mixer::{Mixer, Wrench};
+pub use so3::wrap_pi;
 
 /// Standard gravity, m/s². The paper does not give g; this is the conventional value.
 pub const GRAVITY_MPS2: f64 = 9.81;

@@ -134,3 +134,39 @@ mod tests {
         assert!(from_markers(&v1, &(v1 * 2.0)).is_none());
     }
 }
+
+/// Wraps an angle to (−π, π]: the one definition every crate uses (headings,
+/// yaw errors, transfers, NED yaw).
+#[inline]
+pub fn wrap_pi(a: f64) -> f64 {
+    let w = a.rem_euclid(std::f64::consts::TAU);
+    if w > std::f64::consts::PI {
+        w - std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+#[cfg(test)]
+mod wrap_tests {
+    use super::wrap_pi;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_pi_is_half_open_at_minus_pi() {
+        assert_eq!(wrap_pi(PI), PI);
+        assert_eq!(wrap_pi(-PI), PI);
+        assert!((wrap_pi(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap_pi(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+        assert_eq!(wrap_pi(0.25), 0.25);
+        for k in -50..50 {
+            let a = f64::from(k) * 0.37;
+            let w = wrap_pi(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            assert!(
+                ((a - w) / (2.0 * PI)).fract().abs() < 1e-9
+                    || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
+            );
+        }
+    }
+}

@@ -14,7 +14,6 @@
 
 use crate::{Mat3, Vec3};
 use nalgebra::{Quaternion, Rotation3, UnitQuaternion};
-use std::f64::consts::PI;
 
 /// `T = diag(1, −1, −1)` applied to a vector: flips y and z.
 #[inline]
@@ -117,16 +116,8 @@ pub fn rot_from_quat_wxyz(q: &[f32; 4]) -> Option<Mat3> {
     )
 }
 
-/// Wraps an angle to (−π, π].
-#[inline]
-pub fn wrap_pi(a: f64) -> f64 {
-    let w = a.rem_euclid(2.0 * PI);
-    if w > PI {
-        w - 2.0 * PI
-    } else {
-        w
-    }
-}
+/// Wraps an angle to (−π, π] (the one definition, in `qball`).
+pub use qball::wrap_pi;
 
 /// NED yaw of a vehicle whose paper heading is ψ (ξ3 = atan2(−r12, r22), the
 /// counter-clockwise yaw about z-up): yaw about z-down is −ψ, wrapped to (−π, π].
@@ -150,6 +141,7 @@ mod tests {
     use approx::assert_relative_eq;
     use proptest::prelude::*;
     use qball::so3;
+    use std::f64::consts::PI;
 
     fn arb_vec(scale: f64) -> impl Strategy<Value = Vec3> {
         (-scale..scale, -scale..scale, -scale..scale).prop_map(|(x, y, z)| Vec3::new(x, y, z))

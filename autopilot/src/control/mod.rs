@@ -165,13 +165,5 @@ pub(crate) fn check_limits(
     Ok(())
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let w = a.rem_euclid(t);
-    if w > std::f64::consts::PI {
-        w - t
-    } else {
-        w
-    }
-}
+/// Wraps an angle to (−π, π] (the one definition, in `qball`).
+pub use qball::wrap_pi;
