@@ -130,12 +130,12 @@ fn interrupted(signals: &Signals, parent_pid: Option<u32>) -> Option<End> {
     }
 }
 
-/// Serves one autopilot; returns the process exit code.
 /// How far behind wall time a paced simulation may fall before the pacing
-/// anchor moves (see the pacing in `run`): 50 ms, a few control periods of a
-/// ground station's stream.
+/// anchor moves (see [`Pacer`]): 50 ms, a few control periods of a ground
+/// station's stream.
 const PACE_SLACK: Duration = Duration::from_millis(50);
 
+/// Serves one autopilot; returns the process exit code.
 pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     let endpoint: Endpoint = match opts.listen.parse() {
         Ok(e) => e,
@@ -153,7 +153,6 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
     };
     let [x, y, yaw] = opts.start_xy_yaw;
     stepper.place(qball::Vec3::new(x, y, 0.0), yaw);
-
     let signals = match Signals::register() {
         Ok(s) => s,
         Err(e) => {
@@ -161,31 +160,79 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
             return exit::IO;
         }
     };
-    let mut log = match &opts.log_dir {
-        None => None,
-        Some(dir) => {
-            let path = dir.join("truth.csv");
-            match CsvLog::create(&path, &TRUTH_COLUMNS[1..]) {
-                Ok(l) => Some(l),
-                Err(e) => {
-                    eprintln!("sitl: error: cannot create {}: {e}", path.display());
-                    return exit::IO;
-                }
-            }
-        }
-    };
-
-    let listener = match Listener::bind(&endpoint) {
+    let mut log = match open_log(opts) {
         Ok(l) => l,
-        Err(e) => {
-            eprintln!("sitl: error: cannot listen on {endpoint}: {e}");
-            return exit::IO;
+        Err(code) => return code,
+    };
+    let link = match connect(cfg, &endpoint, &signals, opts) {
+        Ok(l) => l,
+        Err(end) => {
+            return finish(
+                end,
+                &stepper,
+                None,
+                &mut log,
+                &Counters::default(),
+                None,
+                opts,
+            )
         }
     };
-    if let Err(e) = listener.set_nonblocking(true) {
-        eprintln!("sitl: error: {endpoint}: {e}");
-        return exit::IO;
-    }
+    // Wall clock: read here and once at the end for the statistics line; in the
+    // loop only when pacing (--speed N), never with --speed max.
+    let wall_start = Instant::now();
+    let mut server = Server {
+        stepper: &mut stepper,
+        link,
+        log: &mut log,
+        counters: Counters::default(),
+        signals: &signals,
+        parent_pid: opts.parent_pid,
+        f_max: cfg.vehicle.rotor_max_n,
+        origin: GeoOrigin::default(),
+        row: [0.0; VALUES],
+    };
+    let end = server.run(&mut Pacer::new(opts.speed, wall_start));
+    let wall = wall_start.elapsed();
+    let Server { link, counters, .. } = server;
+    finish(
+        end,
+        &stepper,
+        Some(&link),
+        &mut log,
+        &counters,
+        Some(wall),
+        opts,
+    )
+}
+
+/// truth.csv in the log folder, if there is one; Err is the exit code.
+fn open_log(opts: &ServeOptions) -> Result<Option<CsvLog>, u8> {
+    let Some(dir) = &opts.log_dir else {
+        return Ok(None);
+    };
+    let path = dir.join("truth.csv");
+    CsvLog::create(&path, &TRUTH_COLUMNS[1..])
+        .map(Some)
+        .map_err(|e| {
+            eprintln!("sitl: error: cannot create {}: {e}", path.display());
+            exit::IO
+        })
+}
+
+/// Listens, says so, and waits for the one autopilot (polling signals and the
+/// parent); the link comes back set up for `opts.speed`.
+fn connect(
+    cfg: &SimConfig,
+    endpoint: &Endpoint,
+    signals: &Signals,
+    opts: &ServeOptions,
+) -> Result<Link, End> {
+    let listener = Listener::bind(endpoint)
+        .map_err(|e| End::Io(format!("cannot listen on {endpoint}: {e}")))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| End::Io(format!("{endpoint}: {e}")))?;
     if !opts.quiet {
         let speed = match opts.speed {
             Speed::Max => "max".to_string(),
@@ -201,127 +248,213 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
             eprintln!("sitl: fault injection: {faults}");
         }
     }
-
     let mut link = loop {
-        if let Some(end) = interrupted(&signals, opts.parent_pid) {
-            return finish(
-                end,
-                &stepper,
-                None,
-                &mut log,
-                &Counters::default(),
-                None,
-                opts,
-            );
+        if let Some(end) = interrupted(signals, opts.parent_pid) {
+            return Err(end);
         }
         match listener.accept() {
             Ok(l) => break l,
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => std::thread::sleep(ACCEPT_POLL),
             Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-            Err(e) => {
-                let end = End::Io(format!("accept on {endpoint}: {e}"));
-                return finish(
-                    end,
-                    &stepper,
-                    None,
-                    &mut log,
-                    &Counters::default(),
-                    None,
-                    opts,
-                );
-            }
+            Err(e) => return Err(End::Io(format!("accept on {endpoint}: {e}"))),
         }
     };
     // One autopilot per process: stop listening (removes a Unix socket file).
     drop(listener);
-    // As fast as possible: busy-poll the link (see simlink::Link::set_busy_poll).
+    // As fast as possible: spin, yield, then block (simlink::transport::wait).
     if opts.speed == Speed::Max {
         if let Err(e) = link.set_busy_poll(Some(simlink::transport::LOCKSTEP_SPIN)) {
             eprintln!("sitl: warning: busy polling unavailable ({e}); using blocking reads");
         }
     }
-    if let Err(e) = link.set_read_timeout(Some(READ_POLL)) {
-        let end = End::Io(format!("link: {e}"));
-        return finish(
-            end,
-            &stepper,
-            None,
-            &mut log,
-            &Counters::default(),
-            None,
-            opts,
-        );
-    }
-
-    // Wall clock: read here and once at the end for the statistics line; in the
-    // loop only when pacing (--speed N), never with --speed max.
-    let wall_start = Instant::now();
-    let mut counters = Counters::default();
-    let end = run(
-        &mut stepper,
-        &mut link,
-        &mut log,
-        &mut counters,
-        &signals,
-        opts,
-        cfg.vehicle.rotor_max_n,
-        wall_start,
-    );
-    let wall = wall_start.elapsed();
-    finish(
-        end,
-        &stepper,
-        Some(&link),
-        &mut log,
-        &counters,
-        Some(wall),
-        opts,
-    )
+    link.set_read_timeout(Some(READ_POLL))
+        .map_err(|e| End::Io(format!("link: {e}")))?;
+    Ok(link)
 }
 
-/// Sends one step's batch: truth (unless lost), mocap if any, IMU last; one
-/// flush. Logs it (truth.csv has every step, lost on the link or not).
-fn send_batch(
-    link: &mut Link,
-    out: &StepOutput,
-    origin: &GeoOrigin,
-    log: &mut Option<CsvLog>,
-    row: &mut [f64; VALUES],
-) -> Result<(), End> {
-    let truth = TruthMsg {
-        time_us: out.time_us,
-        pos_m: out.truth.pos_m,
-        vel_mps: out.truth.vel_mps,
-        rot: out.truth.rot,
-        rate_radps: out.truth.rate_radps,
-        accel_mps2: out.accel_mps2,
-    };
-    let send = |link: &mut Link, m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
-    if out.truth_delivered {
-        send(link, &encode_truth(&truth, origin))?;
-    }
-    if let Some(m) = &out.mocap {
-        let mocap = MocapMsg {
-            time_us: m.time_us,
-            pos_m: m.pos_m,
-            vel_mps: m.vel_mps,
-            rot: m.rot,
+/// Paces simulation time at `factor` × wall time from an anchor (`--speed N`);
+/// does nothing at `--speed max`, where no clock is read.
+struct Pacer {
+    factor: Option<f64>,
+    wall_start: Instant,
+    anchor: Duration,
+}
+
+impl Pacer {
+    fn new(speed: Speed, wall_start: Instant) -> Self {
+        let factor = match speed {
+            Speed::Max => None,
+            Speed::Factor(f) => Some(f),
         };
-        send(link, &encode_mocap(&mocap))?;
+        Pacer {
+            factor,
+            wall_start,
+            anchor: Duration::ZERO,
+        }
     }
-    let imu = ImuMsg {
-        time_us: out.imu.time_us,
-        gyro_radps: out.imu.gyro_radps,
-        accel_mps2: out.imu.accel_mps2,
-    };
-    send(link, &encode_imu(&imu))?;
-    link.flush().map_err(|e| send_error(out, e))?;
-    if let Some(l) = log {
-        fill_row(out, row);
-        l.row(out.time_us, row)
-            .map_err(|e| End::Io(format!("truth.csv: {e}")))?;
+
+    /// Waits until simulation time `t_us` is due. When the host stalls and the
+    /// simulation falls more than PACE_SLACK behind, the anchor moves instead
+    /// of the simulation racing to catch up: a burst would deliver seconds of
+    /// simulated flight in a few milliseconds of wall time, and a ground
+    /// station's real-time stream would look stalled to the vehicle.
+    fn wait(&mut self, t_us: u64) {
+        let Some(factor) = self.factor else {
+            return;
+        };
+        let due = self.anchor + Duration::from_secs_f64(t_us as f64 * 1e-6 / factor);
+        let elapsed = self.wall_start.elapsed();
+        if due > elapsed {
+            std::thread::sleep(due - elapsed);
+        } else if elapsed - due > PACE_SLACK {
+            self.anchor += elapsed - due;
+        }
     }
-    Ok(())
+}
+
+/// The serving side of the lockstep link: the plant and its I/O.
+struct Server<'a> {
+    stepper: &'a mut Stepper,
+    link: Link,
+    log: &'a mut Option<CsvLog>,
+    counters: Counters,
+    signals: &'a Signals,
+    parent_pid: Option<u32>,
+    f_max: f64,
+    origin: GeoOrigin,
+    row: [f64; VALUES],
+}
+
+impl Server<'_> {
+    /// The lockstep loop, one step per pass; returns why it ended.
+    fn run(&mut self, pacer: &mut Pacer) -> End {
+        let mut out = self.stepper.start();
+        loop {
+            if let Err(end) = self.send_batch(&out) {
+                return end;
+            }
+            let cmd = match self.recv_command(out.time_us) {
+                Ok(cmd) => cmd,
+                Err(end) => return end,
+            };
+            out = self.stepper.advance(&cmd);
+            self.counters.steps += 1;
+            pacer.wait(out.time_us);
+        }
+    }
+
+    /// Sends one step's batch: truth (unless lost), mocap if any, IMU last; one
+    /// flush. Logs it (truth.csv has every step, lost on the link or not).
+    fn send_batch(&mut self, out: &StepOutput) -> Result<(), End> {
+        let truth = TruthMsg {
+            time_us: out.time_us,
+            pos_m: out.truth.pos_m,
+            vel_mps: out.truth.vel_mps,
+            rot: out.truth.rot,
+            rate_radps: out.truth.rate_radps,
+            accel_mps2: out.accel_mps2,
+        };
+        let link = &mut self.link;
+        let mut send = |m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
+        if out.truth_delivered {
+            send(&encode_truth(&truth, &self.origin))?;
+        }
+        if let Some(m) = &out.mocap {
+            send(&encode_mocap(&MocapMsg {
+                time_us: m.time_us,
+                pos_m: m.pos_m,
+                vel_mps: m.vel_mps,
+                rot: m.rot,
+            }))?;
+        }
+        send(&encode_imu(&ImuMsg {
+            time_us: out.imu.time_us,
+            gyro_radps: out.imu.gyro_radps,
+            accel_mps2: out.imu.accel_mps2,
+        }))?;
+        self.link.flush().map_err(|e| send_error(out, e))?;
+        if let Some(l) = self.log.as_mut() {
+            fill_row(out, &mut self.row);
+            l.row(out.time_us, &self.row)
+                .map_err(|e| End::Io(format!("truth.csv: {e}")))?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the actuator message that answers the batch of `t_us` (other
+    /// messages are counted and skipped); the rotor command, N.
+    fn recv_command(&mut self, t_us: u64) -> Result<[f64; 4], End> {
+        loop {
+            if let Some(code) = self.signals.pending() {
+                return Err(End::Signal(code));
+            }
+            let msg = match self.link.recv() {
+                Ok((_, msg)) => msg,
+                Err(LinkError::Timeout) => match interrupted(self.signals, self.parent_pid) {
+                    Some(end) => return Err(end),
+                    None => continue,
+                },
+                Err(LinkError::Closed) => return Err(LinkClosedAt(t_us).into_end(None)),
+                Err(LinkError::Io(e)) => {
+                    return Err(match e.kind() {
+                        io::ErrorKind::ConnectionReset | io::ErrorKind::ConnectionAborted => {
+                            LinkClosedAt(t_us).into_end(Some(&e))
+                        }
+                        _ => End::Io(format!("recv: {e}")),
+                    })
+                }
+            };
+            if let Some(cmd) = self.command_of(&msg, t_us)? {
+                return Ok(cmd);
+            }
+        }
+    }
+
+    /// The rotor command a message carries, if it ends the step.
+    fn command_of(&mut self, msg: &MavMessage, t_us: u64) -> Result<Option<[f64; 4]>, End> {
+        let c = &mut self.counters;
+        match decode(msg, &self.origin) {
+            Ok(HilMsg::Actuators(a)) => {
+                if a.time_us != t_us {
+                    c.lockstep_mismatches += 1;
+                    if c.lockstep_mismatches == 1 {
+                        eprintln!(
+                            "sitl: warning: HIL_ACTUATOR_CONTROLS time_usec {} != sim time {t_us} µs (lockstep mismatch; applied anyway, counted, warned once)",
+                            a.time_us
+                        );
+                    }
+                }
+                Ok(Some(rotor_command(&a.rotor_frac, a.armed, self.f_max)))
+            }
+            Ok(HilMsg::Heartbeat { system_status }) if system_status == MAV_STATE_POWEROFF => {
+                Err(End::PowerOff)
+            }
+            Ok(_) => {
+                c.ignored_msgs += 1;
+                Ok(None)
+            }
+            Err(e) => {
+                c.decode_errors += 1;
+                if c.decode_errors == 1 {
+                    eprintln!("sitl: warning: undecodable message ({e}); counted, warned once");
+                }
+                // A bad actuator message still ends the step (else both sides
+                // would wait forever): its raw controls, clamped to [0, 1]
+                // (non-finite → 0 in the plant).
+                let MavMessage::HIL_ACTUATOR_CONTROLS(d) = msg else {
+                    return Ok(None);
+                };
+                let armed = d
+                    .mode
+                    .contains(simlink::common::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                let frac = [0, 1, 2, 3].map(|i| f64::from(d.controls[i]));
+                if d.time_usec != t_us {
+                    c.lockstep_mismatches += 1;
+                }
+                Ok(Some(rotor_command(&frac, armed, self.f_max)))
+            }
+        }
+    }
 }
 
 /// A failed send: the peer is gone (closed) or a real I/O error.
@@ -354,111 +487,6 @@ fn rotor_command(rotor_frac: &[f64; 4], armed: bool, f_max: f64) -> [f64; 4] {
     }
     // clamp keeps NaN as NaN; the plant maps non-finite commands to 0.
     rotor_frac.map(|f| f.clamp(0.0, 1.0) * f_max)
-}
-
-/// The lockstep loop; returns why it ended.
-#[allow(clippy::too_many_arguments)]
-fn run(
-    stepper: &mut Stepper,
-    link: &mut Link,
-    log: &mut Option<CsvLog>,
-    counters: &mut Counters,
-    signals: &Signals,
-    opts: &ServeOptions,
-    f_max: f64,
-    wall_start: Instant,
-) -> End {
-    let origin = GeoOrigin::default();
-    let mut row = [0.0; VALUES];
-    let mut pace_anchor = Duration::ZERO;
-    let mut out = stepper.start();
-    if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
-        return end;
-    }
-    loop {
-        // Wait for this step's actuator message.
-        let cmd = loop {
-            if let Some(code) = signals.pending() {
-                return End::Signal(code);
-            }
-            let msg = match link.recv() {
-                Ok((_, msg)) => msg,
-                Err(LinkError::Timeout) => {
-                    if let Some(end) = interrupted(signals, opts.parent_pid) {
-                        return end;
-                    }
-                    continue;
-                }
-                Err(LinkError::Closed) => return LinkClosedAt(out.time_us).into_end(None),
-                Err(LinkError::Io(e)) => {
-                    return match e.kind() {
-                        io::ErrorKind::ConnectionReset | io::ErrorKind::ConnectionAborted => {
-                            LinkClosedAt(out.time_us).into_end(Some(&e))
-                        }
-                        _ => End::Io(format!("recv: {e}")),
-                    }
-                }
-            };
-            match decode(&msg, &origin) {
-                Ok(HilMsg::Actuators(a)) => {
-                    if a.time_us != out.time_us {
-                        counters.lockstep_mismatches += 1;
-                        if counters.lockstep_mismatches == 1 {
-                            eprintln!(
-                                "sitl: warning: HIL_ACTUATOR_CONTROLS time_usec {} != sim time {} µs (lockstep mismatch; applied anyway, counted, warned once)",
-                                a.time_us, out.time_us
-                            );
-                        }
-                    }
-                    break rotor_command(&a.rotor_frac, a.armed, f_max);
-                }
-                Ok(HilMsg::Heartbeat { system_status }) if system_status == MAV_STATE_POWEROFF => {
-                    return End::PowerOff
-                }
-                Ok(_) => counters.ignored_msgs += 1,
-                Err(e) => {
-                    counters.decode_errors += 1;
-                    if counters.decode_errors == 1 {
-                        eprintln!("sitl: warning: undecodable message ({e}); counted, warned once");
-                    }
-                    // A bad actuator message still ends the step (else both
-                    // sides would wait forever): its raw controls, clamped to
-                    // [0, 1] (non-finite → 0 in the plant).
-                    if let MavMessage::HIL_ACTUATOR_CONTROLS(d) = &msg {
-                        let armed = d
-                            .mode
-                            .contains(simlink::common::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                        let frac = [0, 1, 2, 3].map(|i| f64::from(d.controls[i]));
-                        if d.time_usec != out.time_us {
-                            counters.lockstep_mismatches += 1;
-                        }
-                        break rotor_command(&frac, armed, f_max);
-                    }
-                }
-            }
-        };
-        out = stepper.advance(&cmd);
-        counters.steps += 1;
-        if let Speed::Factor(factor) = opts.speed {
-            // Pace simulation time at `factor` × wall time from an anchor. When
-            // the host stalls and the simulation falls more than PACE_SLACK
-            // behind, the anchor moves instead of the simulation racing to catch
-            // up: a burst would deliver seconds of simulated flight in a few
-            // milliseconds of wall time, and a ground station's real-time stream
-            // would look stalled to the vehicle (off-board loss).
-            let sim = Duration::from_secs_f64(out.time_us as f64 * 1e-6 / factor);
-            let due = pace_anchor + sim;
-            let elapsed = wall_start.elapsed();
-            if due > elapsed {
-                std::thread::sleep(due - elapsed);
-            } else if elapsed - due > PACE_SLACK {
-                pace_anchor += elapsed - due;
-            }
-        }
-        if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
-            return end;
-        }
-    }
 }
 
 /// Flushes the log, prints the reason and the statistics; the exit code.
