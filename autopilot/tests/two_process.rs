@@ -375,3 +375,53 @@ fn a_ground_station_hears_a_quadrotor_heartbeat() {
     // Payload byte 4 is the MAV_TYPE: 2 = quadrotor.
     assert_eq!(buf[10 + 4], 2, "MAV_TYPE_QUADROTOR");
 }
+
+/// `bench-link --parallel 2` times real `fly --json` children, alone and two at
+/// once, and reports each flight of the company round against the solo median.
+#[test]
+fn bench_link_times_flights_alone_and_in_company() {
+    require_sitl();
+    let logs = scratch("benchlink");
+    let out = Command::new(autopilot_bin())
+        .args([
+            "bench-link",
+            "--mission",
+            &format!(
+                "{}/../mission/missions/table6-setpoint.toml",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+            "--runs",
+            "1",
+            "--parallel",
+            "2",
+            "--json",
+            "--log-root",
+            &logs.display().to_string(),
+        ])
+        .output()
+        .expect("bench-link runs");
+    assert!(
+        out.status.success(),
+        "bench-link failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let solo = v["two_process_rtf_runs"].as_array().expect("solo runs");
+    assert_eq!(solo.len(), 1);
+    let company = &v["company"];
+    assert_eq!(company["flights_at_once"], 2);
+    let runs = company["rtf_runs"].as_array().expect("company runs");
+    assert_eq!(runs.len(), 2, "one round of two flights");
+    // Every flight ran faster than real time (a collapse to the lockstep's
+    // blocking floor would still be far above 1x; a failed flight is an error).
+    for r in solo.iter().chain(runs) {
+        assert!(r.as_f64().is_some_and(|x| x > 1.0), "real-time factor {r}");
+    }
+    let f = company["fraction_of_solo_median"]
+        .as_f64()
+        .expect("fraction");
+    assert!(f.is_finite() && f > 0.0, "fraction of solo {f}");
+    assert!(v["transport_bound_rtf"]
+        .as_f64()
+        .is_some_and(f64::is_finite));
+}
