@@ -117,6 +117,9 @@ impl Default for GcsConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// Which defaults the vehicle starts with: "lab" (default) or "px4-sitl"
+    /// (`autopilot::profile`; CLI `--profile` overrides).
+    pub profile: crate::profile::Profile,
     /// The simulated vehicle: plant, actual model, actuators, sensors.
     pub sim: sitl::SimConfig,
     /// The autopilot.

@@ -12,6 +12,7 @@ pub mod flight;
 pub mod modes;
 pub mod params;
 pub mod pilot;
+pub mod profile;
 pub mod sim;
 
 /// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of

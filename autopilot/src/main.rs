@@ -38,6 +38,12 @@ enum RefArg {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum ProfileArg {
+    Lab,
+    Px4Sitl,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum CtrlArg {
     Lars,
     Rgtc,
@@ -92,6 +98,12 @@ enum Cmd {
         /// accept only signed commands (docs/mavlink.md "Signing").
         #[arg(long, value_name = "FILE")]
         signing_key: Option<PathBuf>,
+        /// Defaults to start with: `lab` (the paper's lab, default) or `px4-sitl`
+        /// (PX4 SITL's home, honouring PX4_HOME_LAT/_LON/_ALT, take-off height,
+        /// wide geofence, OFFBOARD entry, orbit; docs/mavlink.md "Profiles").
+        /// Overrides the configuration's `profile`.
+        #[arg(long, value_enum)]
+        profile: Option<ProfileArg>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -228,7 +240,14 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             tcp,
             param_file,
             signing_key,
+            profile,
         } => {
+            let profile = match profile {
+                Some(ProfileArg::Lab) => autopilot::profile::Profile::Lab,
+                Some(ProfileArg::Px4Sitl) => autopilot::profile::Profile::Px4Sitl,
+                None => cfg.profile,
+            };
+            profile.apply(&mut cfg, |k| std::env::var(k).ok())?;
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
             } else {

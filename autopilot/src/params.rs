@@ -107,6 +107,10 @@ pub struct ExtraParams {
     /// Simulated battery drain multiplier (SIM_BAT_DRAIN): 1 real, more to
     /// test the low-battery failsafe in seconds. Choice: 1.
     pub battery_drain_mult: f64,
+    /// The profile these defaults came from (`autopilot::profile`); not a
+    /// parameter: it selects behaviour PX4 has no parameter for (the OFFBOARD
+    /// entry rule, MAV_CMD_DO_ORBIT).
+    pub profile: crate::profile::Profile,
 }
 
 impl Default for ExtraParams {
@@ -127,6 +131,7 @@ impl Default for ExtraParams {
             battery_low: 0.25,
             battery_critical: 0.15,
             battery_drain_mult: 1.0,
+            profile: crate::profile::Profile::Lab,
         }
     }
 }

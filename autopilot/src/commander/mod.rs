@@ -21,6 +21,7 @@
 //!   further `offboard_land_s`.
 
 pub mod offboard;
+pub mod orbit;
 
 use crate::control::VehicleState;
 use crate::flight::LandDetector;
@@ -63,6 +64,8 @@ pub struct CommanderConfig {
     pub battery_low: f64,
     /// Battery fraction that lands (BAT_CRIT_THR).
     pub battery_critical: f64,
+    /// The vehicle profile (OFFBOARD entry rule, orbit; `autopilot::profile`).
+    pub profile: crate::profile::Profile,
 }
 
 /// What a lost ground-station link does (NAV_DLL_ACT).
@@ -168,6 +171,7 @@ impl CommanderConfig {
             gcs_loss_action: GcsLossAction::from_code(x.gcs_loss_action),
             battery_low: x.battery_low,
             battery_critical: x.battery_critical,
+            profile: x.profile,
         }
     }
 }
@@ -188,6 +192,7 @@ impl Default for CommanderConfig {
             gcs_loss_action: GcsLossAction::HoldThenLand,
             battery_low: 0.25,
             battery_critical: 0.15,
+            profile: crate::profile::Profile::Lab,
         }
     }
 }
@@ -262,6 +267,8 @@ pub enum Request {
         pos_m: [f64; 3],
         yaw_rad: f64,
     },
+    /// MAV_CMD_DO_ORBIT (`orbit`): circle a centre (px4-sitl profile).
+    Orbit(orbit::OrbitRequest),
 }
 
 /// An uploaded mission, converted.
@@ -308,6 +315,7 @@ enum Purpose {
     Rtl,
     Mission,
     Reposition,
+    Orbit,
 }
 
 /// The geofence: a cylinder about home, GF_MAX_HOR_DIST in radius, from 0.1 m
@@ -476,6 +484,8 @@ pub struct Commander {
     fence_hold_us: Option<u64>,
     /// Off-board set-points outside the fence were refused (warned once).
     offboard_fence_warned: bool,
+    /// The last orbit started (flown while the runner's purpose is Orbit).
+    orbit: Option<orbit::Orbit>,
     /// Last ground-station heartbeat (None: no ground station seen yet).
     gcs_seen_us: Option<u64>,
     /// The data-link failsafe fired at this time (cleared by a heartbeat).
@@ -533,6 +543,7 @@ impl Commander {
             fence_breached: false,
             fence_hold_us: None,
             offboard_fence_warned: false,
+            orbit: None,
             gcs_seen_us: None,
             gcs_lost_us: None,
             estimate_ok: true,
@@ -739,9 +750,15 @@ impl Commander {
     }
 
     /// Whether an off-board stream good enough to enter OFFBOARD is arriving.
+    /// Lab: an established ≥ 2 Hz stream; px4-sitl: PX4's rule, one valid
+    /// set-point within COM_OF_LOSS_T (MAVSDK sets one, then starts at once).
     pub fn offboard_streaming(&self, t_us: u64) -> bool {
-        self.offboard
-            .is_streaming(t_us, self.cfg.offboard_timeout_s)
+        if self.cfg.profile.offboard_entry_on_one_setpoint() {
+            self.offboard.is_fresh(t_us, self.cfg.offboard_timeout_s)
+        } else {
+            self.offboard
+                .is_streaming(t_us, self.cfg.offboard_timeout_s)
+        }
     }
 
     /// A request from a ground station at `t_us`; `healthy` is the estimator's
@@ -792,7 +809,65 @@ impl Commander {
                 Ok(())
             }
             Request::Reposition { pos_m, yaw_rad } => self.reposition(pos_m, yaw_rad),
+            Request::Orbit(r) => self.start_orbit(&r),
         }
+    }
+
+    /// The orbit being flown (POSCTL with the ORBIT sub mode), if any.
+    pub fn orbit(&self) -> Option<&orbit::Orbit> {
+        match (&self.runner, &self.orbit) {
+            (Some((_, Purpose::Orbit)), Some(o)) => Some(o),
+            _ => None,
+        }
+    }
+
+    /// MAV_CMD_DO_ORBIT: checked against the vehicle's limits and the geofence,
+    /// then a Track leg (the transfer to the circle's start state, then the
+    /// circle (30)) in POSCTL.
+    fn start_orbit(&mut self, req: &orbit::OrbitRequest) -> Result<(), Refusal> {
+        if !self.cfg.profile.has_orbit() {
+            return Err(Refusal::Denied(
+                "Orbit denied: not on this profile (--profile px4-sitl)".into(),
+            ));
+        }
+        if !self.armed || self.landed() {
+            return Err(Refusal::NotNow(
+                "Orbit denied: not flying (take off first)".into(),
+            ));
+        }
+        let here = self.last_sp.pos_m;
+        let o = orbit::plan(req, here, self.last_sp.yaw_rad)?;
+        let fence = self.fence();
+        fence
+            .check_point(&o.center_m)
+            .map_err(|e| Refusal::Denied(format!("Orbit denied: centre: {}", e.text())))?;
+        let far = (o.center_m.xy() - self.home_m.xy()).norm() + o.radius_m.abs();
+        if far > fence.max_distance_m {
+            return Err(Refusal::Denied(format!(
+                "Orbit denied: circle reaches {far:.1} m from home beyond GF_MAX_HOR_DIST {:.1} m",
+                fence.max_distance_m
+            )));
+        }
+        let leg = Leg::Track {
+            transfer: self.transfer(),
+            track: mission::TrackSpec {
+                trajectory: mission::TrajectorySpec::Circle(o.circle),
+                duration_s: o.duration_s,
+            },
+        };
+        self.start_sequence(vec![leg], Purpose::Orbit)?;
+        self.orbit = Some(o);
+        self.mode = FlightMode::Posctl;
+        self.events.push(text(
+            Severity::Info,
+            format!(
+                "Orbit: radius {:.1} m, {:.1} m/s, {:.1} m up",
+                o.radius_m,
+                o.speed_mps,
+                o.center_m.z - self.home_m.z
+            ),
+        ));
+        Ok(())
     }
 
     fn arm(&mut self, t_us: u64, force: bool, healthy: bool) -> Result<(), Refusal> {
@@ -1054,9 +1129,21 @@ impl Commander {
             }
             FlightMode::Offboard => {
                 if !self.offboard_streaming(t_us) {
-                    return Err(Refusal::NotNow(
-                        "OFFBOARD denied: no set-point stream (send SET_POSITION_TARGET_LOCAL_NED at 2 Hz or more first)".into(),
-                    ));
+                    let age = self.offboard.age_s(t_us);
+                    let why = if self.cfg.profile.offboard_entry_on_one_setpoint() {
+                        format!(
+                            "OFFBOARD denied: no set-point within COM_OF_LOSS_T {:.2} s (last {})",
+                            self.cfg.offboard_timeout_s,
+                            if age.is_finite() {
+                                format!("{age:.2} s ago")
+                            } else {
+                                "never".into()
+                            }
+                        )
+                    } else {
+                        "OFFBOARD denied: no set-point stream (send SET_POSITION_TARGET_LOCAL_NED at 2 Hz or more first)".into()
+                    };
+                    return Err(Refusal::NotNow(why));
                 }
                 self.runner = None;
                 self.offboard_lost_us = None;

@@ -105,6 +105,12 @@ impl OffboardStream {
         }
     }
 
+    /// PX4's entry rule: a valid set-point arrived no longer than `timeout_s`
+    /// ago (COM_OF_LOSS_T), however many came before it.
+    pub fn is_fresh(&self, t_us: u64, timeout_s: f64) -> bool {
+        self.age_s(t_us) <= timeout_s
+    }
+
     /// Time since the last set-point, s (infinite if none ever came).
     pub fn age_s(&self, t_us: u64) -> f64 {
         self.last_rx_us
@@ -195,6 +201,19 @@ mod tests {
         assert!(s.is_streaming(1_000_000, 0.5));
         assert!(s.is_streaming(1_500_000, 0.5));
         assert!(!s.is_streaming(1_500_001, 0.5), "older than the timeout");
+    }
+
+    #[test]
+    fn fresh_rule_takes_one_setpoint() {
+        let mut s = OffboardStream::default();
+        assert!(!s.is_fresh(0, 0.5), "nothing received");
+        s.receive(1_000_000, target());
+        assert!(
+            s.is_fresh(1_012_000, 0.5),
+            "MAVSDK: start 12 ms after one set-point"
+        );
+        assert!(s.is_fresh(1_500_000, 0.5));
+        assert!(!s.is_fresh(1_500_001, 0.5), "older than COM_OF_LOSS_T");
     }
 
     #[test]

@@ -104,6 +104,7 @@ impl Driver for ServeDriver {
             crashed: self.commander.crashed(),
             rx_bad: self.gcs.links().counters().rx_bad,
             rx_unsigned: self.gcs.unsigned_rejected(),
+            orbit: self.commander.orbit().copied(),
         };
         self.gcs.send_outgoing(&snap, events);
     }

@@ -14,7 +14,7 @@ use crate::config::Config;
 use crate::control::VehicleState;
 use crate::flight::{phase_code, Flight, FlyOutput, Recorder};
 use crate::modes::FlightMode;
-use crate::params::{ExtraParams, ParamTable};
+use crate::params::ParamTable;
 use crate::pilot::{Pilot, PilotOutput};
 use mission::{MissionFile, Phase};
 use qball::Vec3;
@@ -282,7 +282,7 @@ impl Session<'_> {
         });
         // Parameters: the configuration, then the saved file if there is one.
         let param_file = self.param_file();
-        let mut params = ParamTable::new(self.cfg.clone(), ExtraParams::default());
+        let mut params = ParamTable::new(self.cfg.clone(), self.cfg.profile.extra_defaults());
         if param_file.exists() {
             match params.load(&param_file) {
                 Ok(n) => eprintln!("autopilot: {n} parameters from {}", param_file.display()),

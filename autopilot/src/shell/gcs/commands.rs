@@ -474,6 +474,48 @@ pub fn execute(
                 },
             )
         }
+        MavCmd::MAV_CMD_DO_ORBIT if v.commander.config().profile.has_orbit() => {
+            // p1 radius (> 0 clockwise), p2 speed, p3 yaw behaviour, p4 orbits
+            // (rad), p5/p6/p7 (x/y/z) the centre: NaN = here (COMMAND_INT:
+            // INT32_MAX), altitude NaN = the current height.
+            let yaw = match crate::commander::orbit::OrbitYaw::from_param(p[2]) {
+                Ok(y) => y,
+                Err(why) => return denied(why),
+            };
+            let center = match cmd.int_frame {
+                Some((_, x, y)) if x == i32::MAX || y == i32::MAX => {
+                    let z = if p[6].is_nan() {
+                        f64::NAN
+                    } else {
+                        match commanded_position(
+                            &CommandIn {
+                                int_frame: cmd.int_frame.map(|(f, _, _)| (f, 0, 0)),
+                                ..*cmd
+                            },
+                            &frames,
+                        ) {
+                            Ok(pos) => pos[2],
+                            Err(why) => return denied(format!("Orbit: {why}")),
+                        }
+                    };
+                    [f64::NAN, f64::NAN, z]
+                }
+                _ => match commanded_position(cmd, &frames) {
+                    Ok(pos) => pos,
+                    Err(why) => return denied(format!("Orbit: {why}")),
+                },
+            };
+            request(
+                v,
+                Request::Orbit(crate::commander::orbit::OrbitRequest {
+                    radius_m: f64::from(p[0]),
+                    speed_mps: f64::from(p[1]),
+                    yaw,
+                    center_m: center,
+                    orbits_rad: f64::from(p[3]),
+                }),
+            )
+        }
         MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
             let speed = f64::from(p[1]);
             if speed == -1.0 || speed.is_nan() {
@@ -592,9 +634,11 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
                     gcs: v.params.config().gcs.clone(),
                     link: v.params.config().link.clone(),
                     sim: v.params.config().sim.clone(),
+                    profile: v.params.config().profile,
                     ..Default::default()
                 },
-                Default::default(),
+                // The profile's defaults (px4-sitl's fence, take-off height).
+                v.params.config().profile.extra_defaults(),
             );
             reload(v);
             gcs.log_event(v.t_us, "PARAMS reset to defaults");

@@ -176,6 +176,7 @@ impl FuzzVehicle {
             crashed: self.commander.crashed(),
             rx_bad: 0,
             rx_unsigned: 0,
+            orbit: self.commander.orbit().copied(),
         };
         self.gcs.send_outgoing(&snap, events);
     }

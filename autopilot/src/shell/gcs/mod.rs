@@ -89,6 +89,8 @@ pub struct Gcs {
     incoming: Vec<Incoming>,
     acks: commands::AckCache,
     next_heartbeat_us: u64,
+    /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
+    next_orbit_status_us: u64,
     events: Option<std::io::BufWriter<std::fs::File>>,
     tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
@@ -132,6 +134,7 @@ impl Gcs {
             incoming: Vec::new(),
             acks: commands::AckCache::default(),
             next_heartbeat_us: 0,
+            next_orbit_status_us: 0,
             events,
             tlog,
             param_file: setup.param_file.clone(),
@@ -399,38 +402,46 @@ impl Gcs {
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
         let mut converted: Option<crate::commander::MissionPlan> = None;
-        let mut validate =
-            |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
-                if running {
-                    return Err((
-                        MavMissionResult::MAV_MISSION_DENIED,
-                        "Mission running: switch to LOITER before changing it".into(),
-                    ));
-                }
-                let items = mission_frames::items_from_wire(list, &frames)?;
-                let ctx = mission::items::ItemContext {
-                    home_m: home.into(),
-                    takeoff_alt_m: extra.takeoff_alt_m,
-                    cruise_speed_mps: extra.cruise_speed_mps,
-                    max_items: usize::from(MISSION_CAPACITY),
-                };
-                let c = mission::items::to_sequence(&items, &ctx)
-                    .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
-                // Every point it would fly inside the geofence, up front.
-                fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
-                    let item = c.leg_items.get(leg).copied().unwrap_or(0);
-                    (
-                        MavMissionResult::MAV_MISSION_DENIED,
-                        format!("item {item}: outside the geofence: {why}"),
-                    )
-                })?;
-                converted = Some(crate::commander::MissionPlan {
-                    sequence: c.sequence,
-                    leg_items: c.leg_items,
-                    item_count: list.len() as u16,
-                });
-                Ok(())
+        let mut refused: Option<(MavMissionResult, String)> = None;
+        let mut check = |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
+            if running {
+                return Err((
+                    MavMissionResult::MAV_MISSION_DENIED,
+                    "Mission running: switch to LOITER before changing it".into(),
+                ));
+            }
+            let items = mission_frames::items_from_wire(list, &frames)?;
+            let ctx = mission::items::ItemContext {
+                home_m: home.into(),
+                takeoff_alt_m: extra.takeoff_alt_m,
+                cruise_speed_mps: extra.cruise_speed_mps,
+                max_items: usize::from(MISSION_CAPACITY),
             };
+            let c = mission::items::to_sequence(&items, &ctx)
+                .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
+            // Every point it would fly inside the geofence, up front.
+            fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
+                let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                (
+                    MavMissionResult::MAV_MISSION_DENIED,
+                    format!("item {item}: outside the geofence: {why}"),
+                )
+            })?;
+            converted = Some(crate::commander::MissionPlan {
+                sequence: c.sequence,
+                leg_items: c.leg_items,
+                item_count: list.len() as u16,
+            });
+            Ok(())
+        };
+        // Every refusal also goes to events.log (the STATUSTEXT is the protocol's).
+        let mut validate = |list: &[MISSION_ITEM_INT_DATA]| {
+            let r = check(list);
+            if let Err(e) = &r {
+                refused = Some(e.clone());
+            }
+            r
+        };
         let event = self.missions.handle(
             m.peer,
             &m.header,
@@ -439,6 +450,12 @@ impl Gcs {
             &mut validate,
             &mut self.replies,
         );
+        if let Some((result, why)) = refused.take() {
+            self.log_event(
+                v.t_us,
+                &format!("MISSION upload refused ({result:?}): {why}"),
+            );
+        }
         use mission_proto::MissionEvent;
         match event {
             Some(MissionEvent::Uploaded { .. }) => {
@@ -578,6 +595,7 @@ impl Gcs {
             crashed: v.commander.crashed(),
             rx_bad: self.links.counters().rx_bad,
             rx_unsigned: self.links.counters().rx_unsigned,
+            orbit: v.commander.orbit().copied(),
         };
         telemetry::build(id, &snap, self.ids.system)
     }
@@ -644,6 +662,15 @@ impl Gcs {
                 peer: ALL_PEERS,
                 msg: telemetry::heartbeat(snap),
             });
+        }
+        if snap.orbit.is_some() && snap.t_us >= self.next_orbit_status_us {
+            self.next_orbit_status_us = snap.t_us + 500_000;
+            if let Some(msg) = telemetry::orbit_status(snap) {
+                self.replies.push(Reply {
+                    peer: ALL_PEERS,
+                    msg,
+                });
+            }
         }
         // Telemetry per peer: a message due on several peers is built once.
         let mut due: Vec<(PeerId, u32)> = Vec::new();

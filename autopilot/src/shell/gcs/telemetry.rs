@@ -39,6 +39,9 @@ pub struct Snapshot<'a> {
     pub rx_bad: u64,
     /// Frames dropped by the signing policy (SYS_STATUS.errors_count1).
     pub rx_unsigned: u64,
+    /// The orbit being flown (HEARTBEAT's POSCTL/ORBIT sub mode,
+    /// ORBIT_EXECUTION_STATUS).
+    pub orbit: Option<crate::commander::orbit::Orbit>,
 }
 
 impl Snapshot<'_> {
@@ -228,7 +231,31 @@ pub fn system_status(s: &Snapshot) -> MavState {
 }
 
 pub fn heartbeat(s: &Snapshot) -> MavMessage {
-    heartbeat_with(s.out.mode, s.out.armed, system_status(s))
+    let mut hb = heartbeat_with(s.out.mode, s.out.armed, system_status(s));
+    if let (Some(_), MavMessage::HEARTBEAT(h)) = (s.orbit, &mut hb) {
+        h.custom_mode = ORBIT_CUSTOM_MODE;
+    }
+    hb
+}
+
+/// PX4's POSCTL main mode (3) with its ORBIT sub mode (1): main << 16 | sub << 24.
+pub const ORBIT_CUSTOM_MODE: u32 = (3 << 16) | (1 << 24);
+
+/// ORBIT_EXECUTION_STATUS of the orbit being flown (PX4 sends it while orbiting):
+/// signed radius (> 0 clockwise), the centre in MAV_FRAME_GLOBAL (AMSL).
+pub fn orbit_status(s: &Snapshot) -> Option<MavMessage> {
+    let o = s.orbit?;
+    let (lat, lon, alt) = s.origin.to_geodetic(&o.center_m);
+    Some(MavMessage::ORBIT_EXECUTION_STATUS(
+        ORBIT_EXECUTION_STATUS_DATA {
+            time_usec: s.t_us,
+            radius: o.radius_m as f32,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            x: (lat * 1e7).round() as i32,
+            y: (lon * 1e7).round() as i32,
+            z: alt as f32,
+        },
+    ))
 }
 
 /// A heartbeat from the mode and arming alone (scripted flights).
@@ -519,8 +546,12 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
             rally_points_id: 0,
         }),
         CURRENT_MODE_DATA::ID => MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
-            custom_mode: s.out.mode.custom_mode(),
-            intended_custom_mode: s.out.mode.custom_mode(),
+            custom_mode: s
+                .orbit
+                .map_or(s.out.mode.custom_mode(), |_| ORBIT_CUSTOM_MODE),
+            intended_custom_mode: s
+                .orbit
+                .map_or(s.out.mode.custom_mode(), |_| ORBIT_CUSTOM_MODE),
             standard_mode: standard_mode(s.out.mode),
         }),
         SYSTEM_TIME_DATA::ID => MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
