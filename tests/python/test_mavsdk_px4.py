@@ -30,6 +30,7 @@ from sitl_process import InstanceLease, SitlProcess, free_tcp_port, free_udp_por
 
 mavsdk = pytest.importorskip("mavsdk", reason="mavsdk 3.x (tests/python/requirements.txt)")
 from mavsdk import System  # noqa: E402
+from mavsdk.action import ActionError, OrbitYawBehavior  # noqa: E402
 from mavsdk.offboard import OffboardError, PositionNedYaw, VelocityNedYaw  # noqa: E402
 
 SPEED = float(os.environ.get("VEHICLE_SPEED", "2"))
@@ -309,6 +310,65 @@ def test_goto_location(px4):
         g = track.glob[-1]
         n, e = ne_of(g[1], g[2], home.latitude_deg, home.longitude_deg)
         assert math.hypot(n - 9.0, e + 12.0) < 0.3 and abs(g[3] - 4.0) < 0.2, (n, e, g)
+        await drone.action.return_to_launch()
+        await close(drone, track)
+
+    run(body())
+
+
+def test_do_orbit(px4):
+    """do_orbit.py: take off, do_orbit(radius, velocity, HOLD_FRONT_TO_CIRCLE_CENTER, lat, lon, alt)."""
+
+    async def body():
+        drone = await connect(px4)
+        track = Track(drone).start()
+        position = await drone.telemetry.position().__aiter__().__anext__()
+        home = await home_of(drone)
+        orbit_height = position.absolute_altitude_m + 3.0
+        await drone.action.arm()
+        await drone.action.takeoff()
+        await asyncio.sleep(10 / SPEED)
+        # Beyond the Qball: 3 m/s on a 1 m circle (9 m/s²) is refused, with the reason.
+        lat, lon = offset(home.latitude_deg, home.longitude_deg, 6.0, 0.0)
+        with pytest.raises(ActionError):
+            await drone.action.do_orbit(
+                radius_m=1.0,
+                velocity_ms=3.0,
+                yaw_behavior=OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
+                latitude_deg=lat,
+                longitude_deg=lon,
+                absolute_altitude_m=orbit_height,
+            )
+        # do_orbit.py flies 10 m at 2 m/s around a point 33 m away at home + 10 m;
+        # here 4 m at 1.5 m/s around a point 6 m North at home + 3 m.
+        await drone.action.do_orbit(
+            radius_m=4.0,
+            velocity_ms=1.5,
+            yaw_behavior=OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
+            latitude_deg=lat,
+            longitude_deg=lon,
+            absolute_altitude_m=orbit_height,
+        )
+        # The transfer onto the circle (from 4 m South of the centre), then one
+        # turn: 2π·4/1.5 = 16.8 s of simulation time.
+        await track.until(
+            lambda s: abs(math.hypot(s[1] - 6.0, s[2]) - 4.0) < 0.2 and abs(s[3] + 3.0) < 0.2,
+            30 / SPEED + 20,
+            "on the circle",
+        )
+        t0 = time.monotonic()
+        await asyncio.sleep(17 / SPEED)
+        on = track.since(t0)
+        assert len(on) > 20, on
+        radii = [math.hypot(s[1] - 6.0, s[2]) for s in on]
+        heights = [-s[3] for s in on]
+        assert max(abs(r - 4.0) for r in radii) < 0.3, f"radius {min(radii):.2f}..{max(radii):.2f} m"
+        assert max(abs(h - 3.0) for h in heights) < 0.2, f"height {min(heights):.2f}..{max(heights):.2f} m"
+        # Clockwise seen from above (positive radius): the bearing from the centre,
+        # atan2(east, north), grows; summed over the turn it is about +2π.
+        ang = [math.atan2(s[2], s[1] - 6.0) for s in on]
+        swept = sum(math.remainder(b - a, math.tau) for a, b in zip(ang, ang[1:]))
+        assert 0.8 * math.tau < swept < 1.2 * math.tau, f"swept {math.degrees(swept):.0f} deg"
         await drone.action.return_to_launch()
         await close(drone, track)
 

@@ -20,6 +20,7 @@
 //! - OFFBOARD loss: hold (LOITER) after `offboard_timeout_s`, land after a
 //!   further `offboard_land_s`.
 
+pub mod geofence;
 pub mod offboard;
 pub mod orbit;
 
@@ -486,6 +487,10 @@ pub struct Commander {
     offboard_fence_warned: bool,
     /// The last orbit started (flown while the runner's purpose is Orbit).
     orbit: Option<orbit::Orbit>,
+    /// Uploaded geofence zones (mission type FENCE), beside GF_MAX_*.
+    zones: geofence::GeoZones,
+    /// Uploaded rally points (mission type RALLY): RTL lands at the nearest.
+    rally: Vec<Vec3>,
     /// Last ground-station heartbeat (None: no ground station seen yet).
     gcs_seen_us: Option<u64>,
     /// The data-link failsafe fired at this time (cleared by a heartbeat).
@@ -544,6 +549,8 @@ impl Commander {
             fence_hold_us: None,
             offboard_fence_warned: false,
             orbit: None,
+            zones: geofence::GeoZones::default(),
+            rally: Vec::new(),
             gcs_seen_us: None,
             gcs_lost_us: None,
             estimate_ok: true,
@@ -734,7 +741,12 @@ impl Commander {
     pub fn offboard_setpoint(&mut self, t_us: u64, target: OffboardTarget) {
         let p = target.pos_m;
         if p.iter().all(|x| x.is_finite()) {
-            if let Err(e) = self.fence().check_inside(&Vec3::from(p)) {
+            let p = Vec3::from(p);
+            let inside = self
+                .fence()
+                .check_inside(&p)
+                .and_then(|()| self.zones.check(&p).map_err(Refusal::Denied));
+            if let Err(e) = inside {
                 if !self.offboard_fence_warned {
                     self.offboard_fence_warned = true;
                     self.events.push(text(
@@ -949,7 +961,37 @@ impl Commander {
     }
 
     fn check_point(&self, p: &Vec3) -> Result<(), Refusal> {
-        self.fence().check_point(p)
+        self.fence().check_point(p)?;
+        self.zones.check(p).map_err(Refusal::Denied)
+    }
+
+    /// Replaces the uploaded geofence zones (an empty set clears them).
+    pub fn set_geofence(&mut self, zones: geofence::GeoZones) {
+        self.zones = zones;
+        self.fence_breached = false;
+    }
+
+    /// The uploaded geofence zones.
+    pub fn geofence_zones(&self) -> &geofence::GeoZones {
+        &self.zones
+    }
+
+    /// Replaces the rally points (world frame).
+    pub fn set_rally_points(&mut self, points: Vec<Vec3>) {
+        self.rally = points;
+    }
+
+    /// Where RTL lands: the rally point nearest to the vehicle, else home.
+    fn return_point_xy(&self) -> [f64; 2] {
+        let here = self.here();
+        self.rally
+            .iter()
+            .min_by(|a, b| {
+                (a.xy() - here.xy())
+                    .norm()
+                    .total_cmp(&(b.xy() - here.xy()).norm())
+            })
+            .map_or([self.home_m.x, self.home_m.y], |r| [r.x, r.y])
     }
 
     /// The geofence as it stands (home and the GF_* limits).
@@ -1186,12 +1228,18 @@ impl Commander {
                 if self.armed && !self.landed() {
                     let leg = Leg::Land {
                         spec: self.land_spec(),
-                        point_xy_m: Some([self.home_m.x, self.home_m.y]),
+                        point_xy_m: Some(self.return_point_xy()),
                         transfer: self.transfer(),
                     };
                     self.start_sequence(vec![leg], Purpose::Rtl)?;
-                    self.events
-                        .push(text(Severity::Info, "Returning to launch"));
+                    self.events.push(text(
+                        Severity::Info,
+                        if self.rally.is_empty() {
+                            "Returning to launch"
+                        } else {
+                            "Returning to the nearest rally point"
+                        },
+                    ));
                 } else if self.armed {
                     self.disarm("Landed: disarmed");
                 }
@@ -1403,11 +1451,19 @@ impl Commander {
         }
         let h = obs.pos_m.z - self.home_m.z;
         let d = (obs.pos_m.xy() - self.home_m.xy()).norm();
+        // The uploaded zones: how far outside what they allow (≤ 0: allowed).
+        let (zone_excess, zone_why) = if self.zones.is_empty() {
+            (f64::NEG_INFINITY, String::new())
+        } else {
+            self.zones.excess([obs.pos_m.x, obs.pos_m.y])
+        };
         let out = h > self.cfg.max_height_m + FENCE_MARGIN_M
-            || d > self.cfg.max_distance_m + FENCE_MARGIN_M;
+            || d > self.cfg.max_distance_m + FENCE_MARGIN_M
+            || zone_excess > FENCE_MARGIN_M;
         // Hysteresis: a breach ends only back inside the fence itself, so a
         // vehicle holding at the margin does not trip it again and again.
-        let inside = h <= self.cfg.max_height_m && d <= self.cfg.max_distance_m;
+        let inside =
+            h <= self.cfg.max_height_m && d <= self.cfg.max_distance_m && zone_excess <= 0.0;
         if inside {
             self.fence_breached = false;
             return;
@@ -1425,7 +1481,11 @@ impl Commander {
         };
         self.events.push(text(
             Severity::Critical,
-            format!("Geofence breached ({h:.2} m up, {d:.2} m out): {what}"),
+            if zone_excess > FENCE_MARGIN_M {
+                format!("Geofence breached ({zone_why}): {what}")
+            } else {
+                format!("Geofence breached ({h:.2} m up, {d:.2} m out): {what}")
+            },
         ));
         match self.cfg.fence_action {
             FenceAction::Warn => {}

@@ -151,6 +151,8 @@ pub struct MissionProtocol {
     finished: Option<Finished>,
     downloads: Vec<Download>,
     text_ids: TextIds,
+    /// The plan type this store holds (MISSION; FENCE and RALLY on px4-sitl).
+    kind: MavMissionType,
 }
 
 const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
@@ -191,6 +193,16 @@ impl MissionProtocol {
             downloads: Vec::new(),
             // 0x0001-0x7fff: params; 0xc000-0xffff: the router.
             text_ids: TextIds::new(0x8000, 0xbfff),
+            kind: MISSION,
+        }
+    }
+
+    /// A store for another plan type (FENCE or RALLY): the same protocol,
+    /// atomic uploads, downloads and clear, for items of `kind`.
+    pub fn for_kind(ids: Ids, capacity: u16, kind: MavMissionType) -> Self {
+        Self {
+            kind,
+            ..Self::new(ids, capacity)
         }
     }
 
@@ -314,7 +326,7 @@ impl MissionProtocol {
         validate: &mut Validator<'_>,
         out: &mut Vec<Reply>,
     ) -> Option<MissionEvent> {
-        if m.mission_type != MISSION {
+        if m.mission_type != self.kind {
             // FENCE / RALLY (unsupported) or ALL (not a type one can upload).
             let result = if m.count == 0 && m.mission_type != MavMissionType::MAV_MISSION_TYPE_ALL {
                 MavMissionResult::MAV_MISSION_ACCEPTED
@@ -338,7 +350,7 @@ impl MissionProtocol {
         self.upload = None;
         self.finished = None;
         if m.count > self.capacity {
-            self.ack(out, p, MavMissionResult::MAV_MISSION_NO_SPACE, MISSION, 0);
+            self.ack(out, p, MavMissionResult::MAV_MISSION_NO_SPACE, self.kind, 0);
             let text = format!(
                 "mission has {} items; at most {} fit",
                 m.count, self.capacity
@@ -347,7 +359,7 @@ impl MissionProtocol {
             return None;
         }
         if m.count == 0 {
-            return self.commit(p, Vec::new(), MISSION, validate, out);
+            return self.commit(p, Vec::new(), self.kind, validate, out);
         }
         self.upload = Some(Upload {
             partner: p,
@@ -365,7 +377,7 @@ impl MissionProtocol {
     fn busy_for(&mut self, p: Partner, out: &mut Vec<Reply>) -> bool {
         match &self.upload {
             Some(up) if up.partner != p => {
-                self.ack(out, p, MavMissionResult::MAV_MISSION_DENIED, MISSION, 0);
+                self.ack(out, p, MavMissionResult::MAV_MISSION_DENIED, self.kind, 0);
                 self.text(out, p.peer, "mission busy: another upload is in progress");
                 true
             }
@@ -389,7 +401,7 @@ impl MissionProtocol {
             // an item nobody asked for.
             match self.finished {
                 Some(f) if f.partner == p && f.last_seq == item.seq => {
-                    self.ack(out, p, f.result, MISSION, f.opaque_id);
+                    self.ack(out, p, f.result, self.kind, f.opaque_id);
                 }
                 _ => {
                     self.ack(
@@ -416,7 +428,7 @@ impl MissionProtocol {
         }
         up.legacy |= legacy;
         let expected = len_u16(&up.items);
-        if item.seq != expected || item.mission_type != MISSION {
+        if item.seq != expected || item.mission_type != self.kind {
             // Out of sequence (or of another plan type): dropped, re-request.
             self.retry(Retry::WrongSeq, now_ms, out);
             return None;
@@ -432,7 +444,7 @@ impl MissionProtocol {
             return None;
         }
         let done = self.upload.take()?;
-        self.commit(p, done.items, MISSION, validate, out)
+        self.commit(p, done.items, self.kind, validate, out)
     }
 
     /// Re-sends the outstanding request, or gives up after the last retry.
@@ -455,7 +467,7 @@ impl MissionProtocol {
                 format!("mission upload aborted: item {next} never came in order"),
             ),
         };
-        self.ack(out, up.partner, result, MISSION, 0);
+        self.ack(out, up.partner, result, self.kind, 0);
         self.text(out, up.partner.peer, &text);
     }
 
@@ -471,14 +483,14 @@ impl MissionProtocol {
                 seq,
                 target_system: p.system,
                 target_component: p.component,
-                mission_type: MISSION,
+                mission_type: self.kind,
             })
         } else {
             MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
                 seq,
                 target_system: p.system,
                 target_component: p.component,
-                mission_type: MISSION,
+                mission_type: self.kind,
             })
         };
         out.push(Reply { peer: p.peer, msg });
@@ -557,7 +569,7 @@ impl MissionProtocol {
             );
             return;
         }
-        let (count, opaque_id) = if m.mission_type == MISSION {
+        let (count, opaque_id) = if m.mission_type == self.kind {
             self.downloads.retain(|d| d.partner != p);
             self.downloads.push(Download {
                 partner: p,
@@ -593,7 +605,7 @@ impl MissionProtocol {
         out: &mut Vec<Reply>,
     ) {
         let snapshot = self.downloads.iter_mut().find(|d| d.partner == p);
-        let (items, current) = match (mission_type == MISSION, snapshot) {
+        let (items, current) = match (mission_type == self.kind, snapshot) {
             (false, _) => (&[][..], 0),
             (true, Some(d)) => {
                 d.last_ms = now_ms;
@@ -620,7 +632,7 @@ impl MissionProtocol {
             target_system: p.system,
             target_component: p.component,
             current: u8::from(seq == current),
-            mission_type: MISSION,
+            mission_type: self.kind,
             ..item.clone()
         });
         out.push(Reply { peer: p.peer, msg });
@@ -654,26 +666,22 @@ impl MissionProtocol {
         validate: &mut Validator<'_>,
         out: &mut Vec<Reply>,
     ) -> Option<MissionEvent> {
-        match m.mission_type {
-            MavMissionType::MAV_MISSION_TYPE_FENCE | MavMissionType::MAV_MISSION_TYPE_RALLY => {
-                // Nothing stored: cleared already.
-                self.ack(
-                    out,
-                    p,
-                    MavMissionResult::MAV_MISSION_ACCEPTED,
-                    m.mission_type,
-                    0,
-                );
-                None
-            }
-            MavMissionType::MAV_MISSION_TYPE_MISSION | MavMissionType::MAV_MISSION_TYPE_ALL => {
-                if self.busy_for(p, out) {
-                    return None;
-                }
-                self.upload = None;
-                self.commit(p, Vec::new(), m.mission_type, validate, out)
-            }
+        if m.mission_type != self.kind && m.mission_type != MavMissionType::MAV_MISSION_TYPE_ALL {
+            // Another type, not stored here: cleared already.
+            self.ack(
+                out,
+                p,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                m.mission_type,
+                0,
+            );
+            return None;
         }
+        if self.busy_for(p, out) {
+            return None;
+        }
+        self.upload = None;
+        self.commit(p, Vec::new(), m.mission_type, validate, out)
     }
 
     /// MISSION_SET_CURRENT: on success broadcast MISSION_CURRENT, else a
@@ -713,7 +721,7 @@ impl MissionProtocol {
                 out,
                 p,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
-                MISSION,
+                self.kind,
                 0,
             );
             self.text(

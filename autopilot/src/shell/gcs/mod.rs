@@ -20,6 +20,7 @@ pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
 pub mod param_proto;
+pub mod plans;
 pub mod telemetry;
 pub mod tlog;
 
@@ -81,6 +82,8 @@ pub struct Gcs {
     origin: simlink::frames::GeoOrigin,
     params: ParamProtocol,
     missions: mission_proto::MissionProtocol,
+    /// FENCE and RALLY stores (px4-sitl; `plans`).
+    plans: plans::Plans,
     schedules: HashMap<PeerId, Schedule>,
     /// MAV_RATE_MULT: new peers' schedules start from the defaults times this.
     rate_mult: f64,
@@ -127,6 +130,7 @@ impl Gcs {
             origin: setup.origin,
             params: ParamProtocol::new(ids),
             missions: mission_proto::MissionProtocol::new(ids, MISSION_CAPACITY),
+            plans: plans::Plans::new(ids),
             schedules: HashMap::new(),
             rate_mult: setup.rate_mult,
             text_ids: TextIds::new(0xc000, 0xffff),
@@ -179,6 +183,7 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
         self.flush_replies();
     }
 
@@ -196,6 +201,7 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
         self.flush_replies();
     }
 
@@ -392,6 +398,25 @@ impl Gcs {
     }
 
     fn mission_message(&mut self, m: &Incoming, msg: &MavMessage, v: &mut Vehicle) {
+        // px4-sitl: FENCE and RALLY have their own stores (`plans`); a
+        // CLEAR_ALL of every type empties them too (the mission store answers).
+        if v.commander.config().profile == crate::profile::Profile::Px4Sitl {
+            match plans::plan_type(msg) {
+                Some(
+                    k @ (MavMissionType::MAV_MISSION_TYPE_FENCE
+                    | MavMissionType::MAV_MISSION_TYPE_RALLY),
+                ) => {
+                    self.plan_message(m, msg, k, v);
+                    return;
+                }
+                Some(MavMissionType::MAV_MISSION_TYPE_ALL)
+                    if matches!(msg, MavMessage::MISSION_CLEAR_ALL(_)) =>
+                {
+                    self.plan_message(m, msg, MavMissionType::MAV_MISSION_TYPE_ALL, v);
+                }
+                _ => {}
+            }
+        }
         let now = self.wall_ms();
         let frames = mission_frames::FrameRef {
             origin: self.origin,
@@ -401,6 +426,7 @@ impl Gcs {
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
+        let zones = v.commander.geofence_zones().clone();
         let mut converted: Option<crate::commander::MissionPlan> = None;
         let mut refused: Option<(MavMissionResult, String)> = None;
         let mut check = |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
@@ -427,6 +453,15 @@ impl Gcs {
                     format!("item {item}: outside the geofence: {why}"),
                 )
             })?;
+            zones
+                .check_sequence(home, &c.sequence)
+                .map_err(|(leg, why)| {
+                    let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                    (
+                        MavMissionResult::MAV_MISSION_DENIED,
+                        format!("item {item}: outside the uploaded geofence: {why}"),
+                    )
+                })?;
             converted = Some(crate::commander::MissionPlan {
                 sequence: c.sequence,
                 leg_items: c.leg_items,
