@@ -305,6 +305,7 @@ fn refused_uploads_leave_the_previous_mission() {
             "radius",
         ),
     ];
+    let n_cases = cases.len();
     for (what, list, want, word) in cases {
         let up = g.upload_mission(&list);
         // The whole list is checked once it is in (atomic replace), so every
@@ -320,6 +321,23 @@ fn refused_uploads_leave_the_previous_mission() {
             "{what}: the STATUSTEXT says why: {texts:?}"
         );
         assert_mission_is(&mut g, &good, what);
+    }
+    // Each refusal is a line in events.log with the result and the reason
+    // (issue 16: the user can tell why afterwards too).
+    let log = std::fs::read_to_string(g.log_dir().expect("log folder").join("events.log"))
+        .expect("events.log");
+    let refused: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("MISSION upload refused"))
+        .collect();
+    assert_eq!(refused.len(), n_cases, "one line per refusal: {log}");
+    for (line, (want, word)) in refused.iter().zip([
+        ("MAV_MISSION_UNSUPPORTED)", "item 2"),
+        ("MAV_MISSION_UNSUPPORTED_FRAME", "frame 12"),
+        ("MAV_MISSION_INVALID_PARAM1", "item 2"),
+        ("MAV_MISSION_INVALID_PARAM2", "radius"),
+    ]) {
+        assert!(line.contains(want) && line.contains(word), "{line}");
     }
     // The plan id did not change either.
     g.send(&MavMessage::MISSION_REQUEST_LIST(

@@ -31,6 +31,7 @@ from sitl_process import InstanceLease, SitlProcess, free_tcp_port, free_udp_por
 mavsdk = pytest.importorskip("mavsdk", reason="mavsdk 3.x (tests/python/requirements.txt)")
 from mavsdk import System  # noqa: E402
 from mavsdk.action import ActionError, OrbitYawBehavior  # noqa: E402
+from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: E402
 from mavsdk.offboard import OffboardError, PositionNedYaw, VelocityNedYaw  # noqa: E402
 
 SPEED = float(os.environ.get("VEHICLE_SPEED", "2"))
@@ -341,14 +342,18 @@ def test_do_orbit(px4):
             )
         # do_orbit.py flies 10 m at 2 m/s around a point 33 m away at home + 10 m;
         # here 4 m at 1.5 m/s around a point 6 m North at home + 3 m.
-        await drone.action.do_orbit(
-            radius_m=4.0,
-            velocity_ms=1.5,
-            yaw_behavior=OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
-            latitude_deg=lat,
-            longitude_deg=lon,
-            absolute_altitude_m=orbit_height,
-        )
+        try:
+            await drone.action.do_orbit(
+                radius_m=4.0,
+                velocity_ms=1.5,
+                yaw_behavior=OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
+                latitude_deg=lat,
+                longitude_deg=lon,
+                absolute_altitude_m=orbit_height,
+            )
+        except ActionError as e:
+            await asyncio.sleep(0.5)
+            raise AssertionError(f"{e}; texts {track.texts}") from None
         # The transfer onto the circle (from 4 m South of the centre), then one
         # turn: 2π·4/1.5 = 16.8 s of simulation time.
         await track.until(
@@ -370,6 +375,58 @@ def test_do_orbit(px4):
         swept = sum(math.remainder(b - a, math.tau) for a, b in zip(ang, ang[1:]))
         assert 0.8 * math.tau < swept < 1.2 * math.tau, f"swept {math.degrees(swept):.0f} deg"
         await drone.action.return_to_launch()
+        await close(drone, track)
+
+    run(body())
+
+
+def test_upload_geofence_then_breach(px4):
+    """geofence.py: a polygon of home ± 0.0001° (and the placeholder circle), uploaded
+    with upload_geofence; then a goto outside it is refused and a velocity stream out
+    of it is a breach (GF_ACTION 1: hold)."""
+
+    async def body():
+        drone = await connect(px4)
+        track = Track(drone).start()
+        async for terrain_info in drone.telemetry.home():
+            latitude = terrain_info.latitude_deg
+            longitude = terrain_info.longitude_deg
+            home_alt = terrain_info.absolute_altitude_m
+            break
+        p1 = Point(latitude - 0.0001, longitude - 0.0001)
+        p2 = Point(latitude + 0.0001, longitude - 0.0001)
+        p3 = Point(latitude + 0.0001, longitude + 0.0001)
+        p4 = Point(latitude - 0.0001, longitude + 0.0001)
+        polygon = Polygon([p1, p2, p3, p4], FenceType.INCLUSION)
+        circle = Circle(Point(0, 0), 0, FenceType.INCLUSION)
+        await drone.geofence.upload_geofence(GeofenceData([polygon], [circle]))
+        east_edge = ne_of(latitude, longitude + 0.0001, latitude, longitude)[1]  # ~7.5 m
+        assert 7.0 < east_edge < 8.0, east_edge
+
+        await drone.action.arm()
+        await drone.action.takeoff()
+        await track.until(lambda s: abs(s[3] + 2.5) < 0.1, 40 / SPEED + 20, "take-off to 2.5 m")
+        # A point 20 m East is outside the polygon: refused, and the text says why.
+        lat, lon = offset(latitude, longitude, 0.0, 20.0)
+        with pytest.raises(ActionError):
+            await drone.action.goto_location(lat, lon, home_alt + 2.5, 0)
+        await asyncio.sleep(1.0)
+        assert any("outside inclusion polygon" in t for t in track.texts), track.texts
+        # Fly East at 1.5 m/s: the breach holds the vehicle just past the edge.
+        await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+        await drone.offboard.start()
+        await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 1.5, 0.0, 0.0))
+        await track.until(lambda s: s[2] > east_edge, 20 / SPEED + 20, "crossing the East edge")
+        await asyncio.sleep(4 / SPEED)
+        far = max(s[2] for s in track.ned)
+        assert far < east_edge + 1.5, f"went {far - east_edge:.2f} m past the edge"
+        # The hold is where the breach was seen: 0.2 m (FENCE_MARGIN_M) past the edge.
+        s = track.last()
+        assert abs(s[2] - (east_edge + 0.2)) < 0.3 and abs(s[3] + 2.5) < 0.3, f"holding at the edge: {s}"
+        assert any("Geofence breached" in t and "inclusion polygon" in t for t in track.texts), track.texts
+        assert track.modes[-1] in ("FlightMode.HOLD", "FlightMode.LAND"), track.modes
+        evlog = px4.events()
+        assert "FENCE uploaded" in evlog and "Geofence breached" in evlog, evlog[-2000:]
         await close(drone, track)
 
     run(body())

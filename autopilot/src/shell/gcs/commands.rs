@@ -505,6 +505,25 @@ pub fn execute(
                     Err(why) => return denied(format!("Orbit: {why}")),
                 },
             };
+            // PX4 reads DO_ORBIT's param 7 as AMSL whatever COMMAND_INT's
+            // frame says, and MAVSDK relies on it (its do_orbit sends an
+            // absolute altitude in COMMAND_INT's default frame,
+            // GLOBAL_RELATIVE_ALT): so do we, for the global frames.
+            let mut center = center;
+            if let Some((Ok(frame), _, _)) = cmd.int_frame {
+                use MavFrame::*;
+                if matches!(
+                    frame,
+                    MAV_FRAME_GLOBAL
+                        | MAV_FRAME_GLOBAL_INT
+                        | MAV_FRAME_GLOBAL_RELATIVE_ALT
+                        | MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                        | MAV_FRAME_GLOBAL_TERRAIN_ALT
+                        | MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+                ) {
+                    center[2] = f64::from(p[6]) - gcs.origin.alt_m;
+                }
+            }
             request(
                 v,
                 Request::Orbit(crate::commander::orbit::OrbitRequest {

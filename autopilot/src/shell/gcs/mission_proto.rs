@@ -153,6 +153,8 @@ pub struct MissionProtocol {
     text_ids: TextIds,
     /// The plan type this store holds (MISSION; FENCE and RALLY on px4-sitl).
     kind: MavMissionType,
+    /// Every refusal text sent, for the router's events.log (`take_log`).
+    log: Vec<String>,
 }
 
 const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
@@ -194,7 +196,14 @@ impl MissionProtocol {
             // 0x0001-0x7fff: params; 0xc000-0xffff: the router.
             text_ids: TextIds::new(0x8000, 0xbfff),
             kind: MISSION,
+            log: Vec::new(),
         }
+    }
+
+    /// The refusals sent since the last call (each also went out as a
+    /// STATUSTEXT), for events.log.
+    pub fn take_log(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.log)
     }
 
     /// A store for another plan type (FENCE or RALLY): the same protocol,
@@ -535,7 +544,9 @@ impl MissionProtocol {
                 } else {
                     result
                 };
-                self.text(out, p.peer, &reason);
+                push_statustext(out, p.peer, WARNING, &reason, &mut self.text_ids);
+                self.log
+                    .push(format!("upload refused ({result:?}): {reason}"));
                 (result, 0, None)
             }
         };
@@ -756,6 +767,7 @@ impl MissionProtocol {
 
     fn text(&mut self, out: &mut Vec<Reply>, peer: usize, text: &str) {
         push_statustext(out, peer, WARNING, text, &mut self.text_ids);
+        self.log.push(text.to_string());
     }
 }
 

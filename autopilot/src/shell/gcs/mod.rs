@@ -184,6 +184,7 @@ impl Gcs {
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
         self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -202,6 +203,7 @@ impl Gcs {
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
         self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -218,6 +220,7 @@ impl Gcs {
         self.schedule(peer);
         self.dispatch(&m, v);
         self.params.poll(v.params, &mut self.replies);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -428,55 +431,47 @@ impl Gcs {
         let fence = v.commander.fence();
         let zones = v.commander.geofence_zones().clone();
         let mut converted: Option<crate::commander::MissionPlan> = None;
-        let mut refused: Option<(MavMissionResult, String)> = None;
-        let mut check = |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
-            if running {
-                return Err((
-                    MavMissionResult::MAV_MISSION_DENIED,
-                    "Mission running: switch to LOITER before changing it".into(),
-                ));
-            }
-            let items = mission_frames::items_from_wire(list, &frames)?;
-            let ctx = mission::items::ItemContext {
-                home_m: home.into(),
-                takeoff_alt_m: extra.takeoff_alt_m,
-                cruise_speed_mps: extra.cruise_speed_mps,
-                max_items: usize::from(MISSION_CAPACITY),
-            };
-            let c = mission::items::to_sequence(&items, &ctx)
-                .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
-            // Every point it would fly inside the geofence, up front.
-            fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
-                let item = c.leg_items.get(leg).copied().unwrap_or(0);
-                (
-                    MavMissionResult::MAV_MISSION_DENIED,
-                    format!("item {item}: outside the geofence: {why}"),
-                )
-            })?;
-            zones
-                .check_sequence(home, &c.sequence)
-                .map_err(|(leg, why)| {
+        let mut validate =
+            |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
+                if running {
+                    return Err((
+                        MavMissionResult::MAV_MISSION_DENIED,
+                        "Mission running: switch to LOITER before changing it".into(),
+                    ));
+                }
+                let items = mission_frames::items_from_wire(list, &frames)?;
+                let ctx = mission::items::ItemContext {
+                    home_m: home.into(),
+                    takeoff_alt_m: extra.takeoff_alt_m,
+                    cruise_speed_mps: extra.cruise_speed_mps,
+                    max_items: usize::from(MISSION_CAPACITY),
+                };
+                let c = mission::items::to_sequence(&items, &ctx)
+                    .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
+                // Every point it would fly inside the geofence, up front.
+                fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
                     let item = c.leg_items.get(leg).copied().unwrap_or(0);
                     (
                         MavMissionResult::MAV_MISSION_DENIED,
-                        format!("item {item}: outside the uploaded geofence: {why}"),
+                        format!("item {item}: outside the geofence: {why}"),
                     )
                 })?;
-            converted = Some(crate::commander::MissionPlan {
-                sequence: c.sequence,
-                leg_items: c.leg_items,
-                item_count: list.len() as u16,
-            });
-            Ok(())
-        };
-        // Every refusal also goes to events.log (the STATUSTEXT is the protocol's).
-        let mut validate = |list: &[MISSION_ITEM_INT_DATA]| {
-            let r = check(list);
-            if let Err(e) = &r {
-                refused = Some(e.clone());
-            }
-            r
-        };
+                zones
+                    .check_sequence(home, &c.sequence)
+                    .map_err(|(leg, why)| {
+                        let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                        (
+                            MavMissionResult::MAV_MISSION_DENIED,
+                            format!("item {item}: outside the uploaded geofence: {why}"),
+                        )
+                    })?;
+                converted = Some(crate::commander::MissionPlan {
+                    sequence: c.sequence,
+                    leg_items: c.leg_items,
+                    item_count: list.len() as u16,
+                });
+                Ok(())
+            };
         let event = self.missions.handle(
             m.peer,
             &m.header,
@@ -485,12 +480,7 @@ impl Gcs {
             &mut validate,
             &mut self.replies,
         );
-        if let Some((result, why)) = refused.take() {
-            self.log_event(
-                v.t_us,
-                &format!("MISSION upload refused ({result:?}): {why}"),
-            );
-        }
+        self.log_plan_refusals(v.t_us);
         use mission_proto::MissionEvent;
         match event {
             Some(MissionEvent::Uploaded { .. }) => {

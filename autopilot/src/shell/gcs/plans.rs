@@ -105,10 +105,9 @@ impl Gcs {
             let fence = k == MavMissionType::MAV_MISSION_TYPE_FENCE;
             let name = if fence { "FENCE" } else { "RALLY" };
             let mut converted: Option<Converted> = None;
-            let mut refused: Option<String> = None;
             let mut validate =
                 |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
-                    let r = (|| {
+                    (|| {
                         let items = mission_frames::items_from_wire(list, &frames)?;
                         let c = if fence {
                             let (z, notes) = GeoZones::from_items(&items)
@@ -122,11 +121,7 @@ impl Gcs {
                         };
                         converted = Some(c);
                         Ok(())
-                    })();
-                    if let Err((_, why)) = &r {
-                        refused = Some(why.clone());
-                    }
-                    r
+                    })()
                 };
             let mut scratch = Vec::new();
             let out = if kind == MavMissionType::MAV_MISSION_TYPE_ALL {
@@ -140,9 +135,6 @@ impl Gcs {
                 &mut self.plans.rally
             };
             let event = store.handle(m.peer, &m.header, msg, now, &mut validate, out);
-            if let Some(why) = refused {
-                self.log_event(v.t_us, &format!("{name} upload refused: {why}"));
-            }
             match (event, converted) {
                 (Some(MissionEvent::Uploaded { count, .. }), Some(Converted::Fence(z, notes))) => {
                     let t = format!(
@@ -171,6 +163,19 @@ impl Gcs {
                     self.log_event(v.t_us, &format!("{name} cleared"));
                 }
                 _ => {}
+            }
+        }
+    }
+
+    /// Every refusal the three plan stores sent (as STATUSTEXT) into events.log.
+    pub(super) fn log_plan_refusals(&mut self, t_us: u64) {
+        for (name, lines) in [
+            ("MISSION", self.missions.take_log()),
+            ("FENCE", self.plans.fence.take_log()),
+            ("RALLY", self.plans.rally.take_log()),
+        ] {
+            for l in lines {
+                self.log_event(t_us, &format!("{name} {l}"));
             }
         }
     }
