@@ -248,7 +248,7 @@ def test_offboard_position_set_then_start(px4):
             assert got, "no telemetry"
             worst = hover_stats(got, n, e, d)
             assert worst < 0.25, f"at ({n}, {e}, {d}): worst error {worst:.3f} m; last {got[-1]}"
-        assert "Offboard" in " ".join(track.modes).title().replace("_", ""), track.modes
+        assert "OFFBOARD" in track.modes, track.modes
         await drone.offboard.stop()
         await close(drone, track)
 
@@ -424,7 +424,7 @@ def test_upload_geofence_then_breach(px4):
         s = track.last()
         assert abs(s[2] - (east_edge + 0.2)) < 0.3 and abs(s[3] + 2.5) < 0.3, f"holding at the edge: {s}"
         assert any("Geofence breached" in t and "inclusion polygon" in t for t in track.texts), track.texts
-        assert track.modes[-1] in ("FlightMode.HOLD", "FlightMode.LAND"), track.modes
+        assert track.modes[-1] in ("HOLD", "LAND"), track.modes
         evlog = px4.events()
         assert "FENCE uploaded" in evlog and "Geofence breached" in evlog, evlog[-2000:]
         await close(drone, track)
