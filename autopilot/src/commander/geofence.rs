@@ -426,7 +426,7 @@ mod tests {
         let mut r = item(0, RALLY_POINT, 0.0, 3.0, -4.0);
         r.pos_m = Some([3.0, -4.0, 2.0]);
         assert_eq!(
-            rally_from_items(&[r.clone()]).unwrap(),
+            rally_from_items(&[r]).unwrap(),
             vec![Vec3::new(3.0, -4.0, 2.0)]
         );
         r.pos_m = Some([f64::NAN, f64::NAN, 2.0]);

@@ -1614,3 +1614,5 @@ impl Commander {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_px4;
