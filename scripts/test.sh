@@ -4,6 +4,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The Python package's extension crate is a workspace of its own (python/).
+cargo fmt --manifest-path python/Cargo.toml -- --check
+cargo clippy --manifest-path python/Cargo.toml --locked -- -D warnings
 # The cores build without the MAVLink shells (no mavlink in the plant or controllers).
 cargo build --locked -q -p sitl --no-default-features --lib
 cargo build --locked -q -p autopilot --no-default-features --lib
@@ -23,5 +26,5 @@ cargo build --release --locked -q
 target/release/autopilot repro > /dev/null
 target/release/autopilot fly mission/missions/table6-setpoint.toml --log-root target/smoke-logs > /dev/null
 # Ground-station tests in Python (pymavlink, tests/python) against the release vehicle.
-scripts/venv.sh && .venv/bin/pytest -q -n 2 tests/python
+scripts/venv.sh && scripts/python_pkg.sh && .venv/bin/pytest -q -n 2 tests/python
 echo "all tests passed"

@@ -10,6 +10,7 @@ pub mod control;
 pub mod estimator;
 pub mod flight;
 pub mod modes;
+pub mod overrides;
 pub mod params;
 pub mod pilot;
 pub mod profile;

@@ -38,6 +38,8 @@ pub struct Tick {
     pub rotor_cmd_n: [f64; 4],
     /// The controller failed and the level-recovery law flew this tick.
     pub recovery: bool,
+    /// The mission phase of this tick, when a mission flies it (`sim::fly`).
+    pub phase: Option<mission::Phase>,
 }
 
 /// Plant, sensors and the pilot in lockstep.
@@ -146,6 +148,7 @@ impl ClosedLoop {
             output: out.output,
             rotor_cmd_n: out.rotor_cmd_n,
             recovery: out.recovery,
+            phase: None,
         }
     }
 }

@@ -51,7 +51,8 @@ pub fn fly(
         if cmd.hold_integrators {
             sim.reset_controller();
         }
-        let tick = sim.tick(&cmd.setpoint, cmd.motors_on);
+        let mut tick = sim.tick(&cmd.setpoint, cmd.motors_on);
+        tick.phase = Some(cmd.phase);
         on_tick(&tick);
         rec.push(t_us, cmd.phase, &cmd.setpoint.pos_m, &tick.truth.pos_m);
     }
