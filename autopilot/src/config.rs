@@ -99,6 +99,11 @@ pub struct GcsConfig {
     /// Geodetic origin of the world frame (GLOBAL_POSITION_INT, HOME_POSITION,
     /// global mission frames). Default: the paper's lab (approximate).
     pub origin: qball::geo::GeoOrigin,
+    /// Which autopilot the vehicle presents itself as: "px4" (default) or
+    /// "ardupilot" (ArduCopter's HEARTBEAT, mode numbers, take-off and mission
+    /// conventions, for MAVProxy and Mission Planner; docs/mavlink.md
+    /// "Flavours"). The CLI's `--flavour` overrides it.
+    pub flavour: crate::flavour::Flavour,
 }
 
 impl Default for GcsConfig {
@@ -109,6 +114,7 @@ impl Default for GcsConfig {
             tcp_port_base: 5760,
             param_file: None,
             origin: qball::geo::GeoOrigin::default(),
+            flavour: crate::flavour::Flavour::Px4,
         }
     }
 }

@@ -8,6 +8,7 @@ pub mod commander;
 pub mod config;
 pub mod control;
 pub mod estimator;
+pub mod flavour;
 pub mod flight;
 pub mod modes;
 pub mod params;

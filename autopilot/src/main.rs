@@ -52,6 +52,21 @@ impl From<CtrlArg> for ControllerKind {
     }
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum FlavourArg {
+    Px4,
+    Ardupilot,
+}
+
+impl From<FlavourArg> for autopilot::flavour::Flavour {
+    fn from(f: FlavourArg) -> Self {
+        match f {
+            FlavourArg::Px4 => Self::Px4,
+            FlavourArg::Ardupilot => Self::Ardupilot,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run the vehicle: spawn `sitl`, fly against it in lockstep, serve ground stations.
@@ -92,6 +107,10 @@ enum Cmd {
         /// accept only signed commands (docs/mavlink.md "Signing").
         #[arg(long, value_name = "FILE")]
         signing_key: Option<PathBuf>,
+        /// Present the vehicle as PX4 (default) or ArduPilot's ArduCopter (for
+        /// MAVProxy, Mission Planner): overrides the configuration's gcs.flavour.
+        #[arg(long, value_enum)]
+        flavour: Option<FlavourArg>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -228,7 +247,11 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             tcp,
             param_file,
             signing_key,
+            flavour,
         } => {
+            if let Some(f) = flavour {
+                cfg.gcs.flavour = f.into();
+            }
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
             } else {

@@ -27,6 +27,7 @@
 
 pub mod file;
 pub mod flat;
+pub mod formats;
 pub mod items;
 pub mod plan;
 pub mod runner;

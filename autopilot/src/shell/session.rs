@@ -306,7 +306,7 @@ impl Session<'_> {
         let mut r = self.start("sitl", (0.0, 0.0, 0.0))?;
         r.pilot.apply_config(&params.config().autopilot);
         let origin = self.cfg.gcs.origin;
-        let gcs = Gcs::open(&GcsSetup {
+        let mut gcs = Gcs::open(&GcsSetup {
             links: specs.clone(),
             tcp_port: Some(tcp_port),
             system_id: r.system_id,
@@ -317,6 +317,7 @@ impl Session<'_> {
             signing,
         })
         .map_err(|e| ShellError::Setup(format!("ground-station link: {e}")))?;
+        gcs.set_flavour(self.cfg.gcs.flavour);
         eprintln!(
             "autopilot: vehicle {} up (simulator speed {}); MAVLink to {:?}, TCP server on port {tcp_port}; Ctrl-C stops",
             r.system_id,

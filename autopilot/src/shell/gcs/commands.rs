@@ -292,7 +292,7 @@ fn refused(r: Refusal) -> (MavResult, Option<String>) {
     }
 }
 
-fn request(v: &mut Vehicle, req: Request) -> (MavResult, Option<String>) {
+pub(super) fn request(v: &mut Vehicle, req: Request) -> (MavResult, Option<String>) {
     match v.commander.request(v.t_us, req, v.healthy) {
         Ok(()) => (MavResult::MAV_RESULT_ACCEPTED, None),
         Err(e) => refused(e),
@@ -325,7 +325,7 @@ const MAX_YAW_DEG: f32 = 360.0;
 
 /// A commanded position in the world frame (NaN components: keep), from
 /// COMMAND_INT's frame or COMMAND_LONG's degrees and metres AMSL.
-fn commanded_position(cmd: &CommandIn, r: &FrameRef) -> Result<[f64; 3], String> {
+pub(super) fn commanded_position(cmd: &CommandIn, r: &FrameRef) -> Result<[f64; 3], String> {
     let p = cmd.params;
     match cmd.int_frame {
         Some((frame, x, y)) => {
@@ -369,7 +369,24 @@ fn heading_of_yaw_deg(yaw_deg: f32) -> f64 {
 }
 
 /// Executes one command: its result and, for refusals decided here, the text.
+/// The ArduPilot flavour answers the commands whose meaning differs first
+/// (ardupilot.rs).
 pub fn execute(
+    gcs: &mut Gcs,
+    peer: PeerId,
+    cmd: &CommandIn,
+    v: &mut Vehicle,
+) -> (MavResult, Option<String>) {
+    if gcs.flavour == crate::flavour::Flavour::Ardupilot {
+        if let Some(r) = super::ardupilot::execute(gcs, peer, cmd, v) {
+            return r;
+        }
+    }
+    execute_common(gcs, peer, cmd, v)
+}
+
+/// The commands as both flavours (and PX4 alone) execute them.
+pub(super) fn execute_common(
     gcs: &mut Gcs,
     peer: PeerId,
     cmd: &CommandIn,

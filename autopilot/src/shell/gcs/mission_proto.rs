@@ -151,6 +151,9 @@ pub struct MissionProtocol {
     finished: Option<Finished>,
     downloads: Vec<Download>,
     text_ids: TextIds,
+    /// ArduPilot flavour: downloads show this as seq 0 (home), in place of
+    /// the uploaded row 0, and an empty store as this row alone.
+    home_item: Option<MISSION_ITEM_INT_DATA>,
 }
 
 const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
@@ -189,8 +192,30 @@ impl MissionProtocol {
             upload: None,
             finished: None,
             downloads: Vec::new(),
+            home_item: None,
             // 0x0001-0x7fff: params; 0xc000-0xffff: the router.
             text_ids: TextIds::new(0x8000, 0xbfff),
+        }
+    }
+
+    /// ArduPilot flavour: the home row downloads show as seq 0 (None: PX4).
+    pub fn set_home_item(&mut self, home: Option<MISSION_ITEM_INT_DATA>) {
+        self.home_item = home;
+    }
+
+    /// The list a download reads: the store, with the home row in the
+    /// ArduPilot flavour.
+    fn download_items(&self) -> Vec<MISSION_ITEM_INT_DATA> {
+        match &self.home_item {
+            None => self.items.clone(),
+            Some(h) => {
+                let mut v = self.items.clone();
+                match v.first_mut() {
+                    Some(first) => *first = h.clone(),
+                    None => v.push(h.clone()),
+                }
+                v
+            }
         }
     }
 
@@ -559,13 +584,15 @@ impl MissionProtocol {
         }
         let (count, opaque_id) = if m.mission_type == MISSION {
             self.downloads.retain(|d| d.partner != p);
+            let items = self.download_items();
+            let count = len_u16(&items);
             self.downloads.push(Download {
                 partner: p,
-                items: self.items.clone(),
+                items,
                 current: self.current,
                 last_ms: now_ms,
             });
-            (len_u16(&self.items), self.opaque_id)
+            (count, self.opaque_id)
         } else {
             (0, 0) // FENCE / RALLY: none stored
         };
@@ -592,6 +619,7 @@ impl MissionProtocol {
         now_ms: u64,
         out: &mut Vec<Reply>,
     ) {
+        let live = self.download_items();
         let snapshot = self.downloads.iter_mut().find(|d| d.partner == p);
         let (items, current) = match (mission_type == MISSION, snapshot) {
             (false, _) => (&[][..], 0),
@@ -599,7 +627,7 @@ impl MissionProtocol {
                 d.last_ms = now_ms;
                 (&d.items[..], d.current)
             }
-            (true, None) => (&self.items[..], self.current),
+            (true, None) => (&live[..], self.current),
         };
         let Some(item) = items.get(usize::from(seq)) else {
             let n = items.len();

@@ -14,6 +14,7 @@
 // MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT): they must be answered.
 #![allow(deprecated)]
 
+pub mod ardupilot;
 pub mod commands;
 pub mod fuzz;
 pub mod links;
@@ -94,6 +95,12 @@ pub struct Gcs {
     param_file: PathBuf,
     signing_key_file: Option<PathBuf>,
     wall0: Instant,
+    /// PX4 or ArduPilot dialect (ardupilot.rs); set after [`Gcs::open`].
+    flavour: crate::flavour::Flavour,
+    /// ArduPilot flavour: the ArduCopter mode selected and shown.
+    copter: crate::flavour::CopterModeState,
+    /// ArduPilot flavour: the last GUIDED position target flown (world, m).
+    guided_last: Option<[f64; 3]>,
 }
 
 fn severity(s: Severity) -> MavSeverity {
@@ -137,7 +144,20 @@ impl Gcs {
             param_file: setup.param_file.clone(),
             signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
+            flavour: crate::flavour::Flavour::Px4,
+            copter: Default::default(),
+            guided_last: None,
         })
+    }
+
+    /// Speak the PX4 (default) or the ArduPilot dialect (docs/mavlink.md
+    /// "Flavours").
+    pub fn set_flavour(&mut self, flavour: crate::flavour::Flavour) {
+        self.flavour = flavour;
+    }
+
+    fn ardupilot(&self) -> bool {
+        self.flavour == crate::flavour::Flavour::Ardupilot
     }
 
     /// The link sockets (tests read the bound ports).
@@ -252,8 +272,33 @@ impl Gcs {
             }
             MavMessage::SET_MODE(s) if s.target_system == self.ids.system => {
                 // Legacy mode change (no acknowledgement in the protocol).
-                let cmd = commands::CommandIn::set_mode(s);
+                let cmd = if self.ardupilot() {
+                    ardupilot::set_mode_command(s)
+                } else {
+                    commands::CommandIn::set_mode(s)
+                };
                 self.command(m, &cmd, v);
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
+                if self.ardupilot() && self.for_us(s.target_system, s.target_component) =>
+            {
+                ardupilot::setpoint_local(self, m, s, v);
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(s)
+                if self.ardupilot() && self.for_us(s.target_system, s.target_component) =>
+            {
+                ardupilot::setpoint_global(self, m, s, v);
+            }
+            MavMessage::MISSION_ITEM_INT(i)
+                if self.ardupilot() && i.current == 2 && self.for_us(i.target_system, 0) =>
+            {
+                ardupilot::guided_item(self, m, i, v);
+            }
+            MavMessage::MISSION_ITEM(i)
+                if self.ardupilot() && i.current == 2 && self.for_us(i.target_system, 0) =>
+            {
+                let item = mission_frames::item_int_from_legacy(i);
+                ardupilot::guided_item(self, m, &item, v);
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
                 if self.for_us(s.target_system, s.target_component) =>
@@ -398,6 +443,10 @@ impl Gcs {
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
+        // ArduPilot: seq 0 is home, sent on download and skipped on upload.
+        let ardupilot = self.ardupilot();
+        self.missions
+            .set_home_item(ardupilot.then(|| ardupilot::home_item(self, v)));
         let mut converted: Option<crate::commander::MissionPlan> = None;
         let mut validate =
             |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
@@ -407,7 +456,14 @@ impl Gcs {
                         "Mission running: switch to LOITER before changing it".into(),
                     ));
                 }
-                let items = mission_frames::items_from_wire(list, &frames)?;
+                let rows;
+                let (list_flown, first) = if ardupilot {
+                    rows = ardupilot::without_home(list);
+                    (&rows[..], 1)
+                } else {
+                    (list, 0)
+                };
+                let items = mission_frames::items_from_wire(list_flown, &frames)?;
                 let ctx = mission::items::ItemContext {
                     home_m: home.into(),
                     takeoff_alt_m: extra.takeoff_alt_m,
@@ -418,7 +474,7 @@ impl Gcs {
                     .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
                 // Every point it would fly inside the geofence, up front.
                 fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
-                    let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                    let item = c.leg_items.get(leg).copied().unwrap_or(0) + first;
                     (
                         MavMissionResult::MAV_MISSION_DENIED,
                         format!("item {item}: outside the geofence: {why}"),
@@ -426,7 +482,7 @@ impl Gcs {
                 })?;
                 converted = Some(crate::commander::MissionPlan {
                     sequence: c.sequence,
-                    leg_items: c.leg_items,
+                    leg_items: c.leg_items.iter().map(|i| i + first).collect(),
                     item_count: list.len() as u16,
                 });
                 Ok(())
@@ -638,6 +694,9 @@ impl Gcs {
                 }
             }
         }
+        if self.ardupilot() {
+            self.copter.observe(snap.out.mode);
+        }
         if snap.t_us >= self.next_heartbeat_us {
             self.next_heartbeat_us = snap.t_us + 1_000_000;
             self.replies.push(Reply {
@@ -670,7 +729,12 @@ impl Gcs {
     }
 
     fn flush_replies(&mut self) {
-        let replies = std::mem::take(&mut self.replies);
+        let mut replies = std::mem::take(&mut self.replies);
+        if self.ardupilot() {
+            for r in &mut replies {
+                ardupilot::dress(&mut r.msg, &self.copter);
+            }
+        }
         for r in &replies {
             let frame = if r.peer == ALL_PEERS {
                 self.links.broadcast(&r.msg)
