@@ -10,6 +10,7 @@ pub mod control;
 pub mod estimator;
 pub mod flavour;
 pub mod flight;
+pub mod mission_files;
 pub mod modes;
 pub mod params;
 pub mod pilot;

@@ -67,6 +67,74 @@ impl From<FlavourArg> for autopilot::flavour::Flavour {
     }
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ItemsFormat {
+    Json,
+    QgcWpl,
+    Plan,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FileOut {
+    Toml,
+    Json,
+}
+
+/// A mission path as a TOML mission: TOML itself, or a ground station's
+/// file (by extension) with the Appendix B form.
+fn load_mission(path: &std::path::Path, cfg: &Config) -> Result<mission::MissionFile, String> {
+    match mission::formats::Format::of_path(path) {
+        None => mission::MissionFile::from_path(path).map_err(|e| e.to_string()),
+        Some(format) => {
+            let (fm, name) = read_ground_file(path, format)?;
+            autopilot::mission_files::file_to_mission(&fm, &cfg.gcs.origin, &name)
+                .map_err(|e| format!("{}: {e}", path.display()))
+        }
+    }
+}
+
+fn read_ground_file(
+    path: &std::path::Path,
+    format: mission::formats::Format,
+) -> Result<(mission::formats::FileMission, String), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let fm = format
+        .read(&text)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let name = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("mission")
+        .to_string();
+    Ok((fm, name))
+}
+
+/// MISSION_ITEM_INT rows as JSON (pymavlink's `mission_item_int_send` fields).
+fn items_json(
+    items: &[mission::Item],
+    cfg: &Config,
+    home_z_m: f64,
+) -> Result<String, String> {
+    let frames = shell::gcs::mission_frames::FrameRef {
+        origin: cfg.gcs.origin,
+        home_z_m,
+    };
+    let wire =
+        shell::gcs::mission_frames::upload_items(items, &frames).map_err(|(_, why)| why)?;
+    let rows: Vec<serde_json::Value> = wire
+        .iter()
+        .map(|w| {
+            serde_json::json!({
+                "seq": w.seq, "frame": w.frame as u8, "command": w.command as u16,
+                "current": w.current, "autocontinue": w.autocontinue,
+                "param1": w.param1, "param2": w.param2, "param3": w.param3,
+                "param4": w.param4, "x": w.x, "y": w.y, "z": w.z,
+            })
+        })
+        .collect();
+    serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run the vehicle: spawn `sitl`, fly against it in lockstep, serve ground stations.
@@ -196,9 +264,25 @@ enum Cmd {
     },
     /// A mission file as the MISSION_ITEM_INT list a ground station uploads
     /// (JSON: one object per item, pymavlink's `mission_item_int_send` fields).
+    ///
+    /// `--format qgc-wpl` writes QGC WPL 110 (MAVProxy `wp load`, Mission
+    /// Planner), `--format plan` a QGroundControl `.plan` (docs/mavlink.md
+    /// "Mission files").
     MissionItems {
         /// Mission file (TOML).
         mission: PathBuf,
+        #[arg(long, value_enum, default_value = "json")]
+        format: ItemsFormat,
+    },
+    /// A ground station's mission file (QGC WPL 110 `.waypoints`/`.txt`, or
+    /// QGroundControl `.plan`) checked and converted: to the TOML mission
+    /// (Appendix B form: take-off, track, land), or to the MISSION_ITEM_INT
+    /// list as JSON (any mission the vehicle flies).
+    MissionFile {
+        /// The file (format by extension).
+        file: PathBuf,
+        #[arg(long, value_enum, default_value = "toml")]
+        format: FileOut,
     },
     /// Show the effective configuration.
     Config {
@@ -303,7 +387,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let file = load_mission(&mission, &cfg)?;
             let run = shell::session::Session {
                 cfg: &cfg,
                 config_path: cli.config.as_deref(),
@@ -572,30 +656,52 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::MissionItems { mission } => {
+        Cmd::MissionItems { mission, format } => {
             let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
-            let items = mission::items::from_plan(&file);
-            let frames = shell::gcs::mission_frames::FrameRef {
-                origin: cfg.gcs.origin,
-                home_z_m: file.start_m[2],
+            match format {
+                ItemsFormat::Json => {
+                    let items = mission::items::from_plan(&file);
+                    out!("{}", items_json(&items, &cfg, file.start_m[2])?);
+                }
+                ItemsFormat::QgcWpl | ItemsFormat::Plan => {
+                    let f = if matches!(format, ItemsFormat::Plan) {
+                        mission::formats::Format::Plan
+                    } else {
+                        mission::formats::Format::Wpl
+                    };
+                    let fm = autopilot::mission_files::mission_to_file(&file, &cfg.gcs.origin);
+                    out_part!("{}", f.write(&fm));
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::MissionFile { file, format } => {
+            let Some(f) = mission::formats::Format::of_path(&file) else {
+                return Err(format!(
+                    "{}: extension not known (.waypoints, .txt: QGC WPL 110; .plan: QGroundControl)",
+                    file.display()
+                ));
             };
-            let wire = shell::gcs::mission_frames::upload_items(&items, &frames)
-                .map_err(|(_, why)| why)?;
-            let rows: Vec<serde_json::Value> = wire
-                .iter()
-                .map(|w| {
-                    serde_json::json!({
-                        "seq": w.seq, "frame": w.frame as u8, "command": w.command as u16,
-                        "current": w.current, "autocontinue": w.autocontinue,
-                        "param1": w.param1, "param2": w.param2, "param3": w.param3,
-                        "param4": w.param4, "x": w.x, "y": w.y, "z": w.z,
-                    })
-                })
-                .collect();
-            out!(
-                "{}",
-                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-            );
+            let (fm, name) = read_ground_file(&file, f)?;
+            let origin = cfg.gcs.origin;
+            autopilot::mission_files::check_flyable(&fm, &origin)
+                .map_err(|e| format!("{}: {e}", file.display()))?;
+            match format {
+                FileOut::Toml => {
+                    let m = autopilot::mission_files::file_to_mission(&fm, &origin, &name)
+                        .map_err(|e| {
+                            format!(
+                                "{}: flyable, but not an Appendix B plan (take-off, track, land): {e}; --format json lists its items",
+                                file.display()
+                            )
+                        })?;
+                    out_part!("{}", toml::to_string(&m).map_err(|e| e.to_string())?);
+                }
+                FileOut::Json => {
+                    let (items, home) = autopilot::mission_files::from_file(&fm, &origin)?;
+                    out!("{}", items_json(&items, &cfg, home[2])?);
+                }
+            }
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Config { print } => {
