@@ -8,13 +8,17 @@ cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
 REQ=tests/python/requirements.txt
+# MAVProxy for tests/python/test_mavproxy.py, without its declared dependencies (they
+# pull opencv and vtk for the map and graph modules; the console needs pymavlink and
+# pyserial, both in $REQ).
+MAVPROXY="MAVProxy==1.8.75"
 STAMP="$VENV/.requirements.sha256"
 
 if ! command -v "$PYTHON" >/dev/null 2>&1; then
   echo "venv.sh: $PYTHON not found (Debian: apt-get install -y python3 python3-venv)" >&2
   exit 1
 fi
-want="$( { cat "$REQ"; "$PYTHON" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
+want="$( { cat "$REQ"; echo "$MAVPROXY"; "$PYTHON" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
 if [ -x "$VENV/bin/python" ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ]; then
   exit 0
 fi
@@ -26,5 +30,6 @@ if [ ! -x "$VENV/bin/python" ]; then
   fi
 fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check --only-binary=:all: -r "$REQ"
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps "$MAVPROXY"
 echo "$want" > "$STAMP"
 echo "venv.sh: $VENV ready ($("$VENV/bin/python" -c 'import pymavlink, pytest; print("pymavlink", pymavlink.__version__ if hasattr(pymavlink, "__version__") else "?", "pytest", pytest.__version__)'))"
