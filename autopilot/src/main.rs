@@ -110,17 +110,12 @@ fn read_ground_file(
 }
 
 /// MISSION_ITEM_INT rows as JSON (pymavlink's `mission_item_int_send` fields).
-fn items_json(
-    items: &[mission::Item],
-    cfg: &Config,
-    home_z_m: f64,
-) -> Result<String, String> {
+fn items_json(items: &[mission::Item], cfg: &Config, home_z_m: f64) -> Result<String, String> {
     let frames = shell::gcs::mission_frames::FrameRef {
         origin: cfg.gcs.origin,
         home_z_m,
     };
-    let wire =
-        shell::gcs::mission_frames::upload_items(items, &frames).map_err(|(_, why)| why)?;
+    let wire = shell::gcs::mission_frames::upload_items(items, &frames).map_err(|(_, why)| why)?;
     let rows: Vec<serde_json::Value> = wire
         .iter()
         .map(|w| {

@@ -149,7 +149,10 @@ mod tests {
         use serde_json::Value as V;
         match (a, b) {
             (V::Number(x), V::Number(y)) => {
-                let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+                let (x, y) = (
+                    x.as_f64().unwrap_or(f64::NAN),
+                    y.as_f64().unwrap_or(f64::NAN),
+                );
                 let tol = f64::from(f32::EPSILON) * x.abs().max(y.abs()) + 1e-9;
                 if (x - y).abs() <= tol {
                     Ok(())
@@ -247,7 +250,10 @@ mod tests {
         ] {
             let text = std::fs::read_to_string(dir.join(name)).expect("sample");
             let fm = format.read(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
-            assert!(fm.rows.iter().all(|r| r.command < 31000), "{name}: standard items only");
+            assert!(
+                fm.rows.iter().all(|r| r.command < 31000),
+                "{name}: standard items only"
+            );
             let legs = check_flyable(&fm, &origin).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(legs >= 3, "{name}: {legs} legs");
             assert_eq!(fm.rows[0].command, 22, "{name}: starts with NAV_TAKEOFF");

@@ -126,7 +126,15 @@ fn identity_modes_and_parameters() {
     assert_eq!(
         g.command(
             MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [common::id_of::<AUTOPILOT_VERSION_DATA>(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            [
+                common::id_of::<AUTOPILOT_VERSION_DATA>(),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0
+            ]
         ),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
@@ -135,9 +143,8 @@ fn identity_modes_and_parameters() {
         _ => panic!("no AUTOPILOT_VERSION"),
     };
     assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT));
-    assert!(caps.contains(
-        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    ));
+    assert!(caps
+        .contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT));
 
     // Parameters as in PX4's flavour, integers C-cast: CTRL_TYPE is 0 (LARS).
     let mut id = [0u8; 16];
@@ -256,11 +263,21 @@ fn guided_takeoff_targets_and_land() {
     assert!(wait_disarmed(&mut g, secs(30.0)), "{:?}", g.full_texts());
     let p = g.local_position().expect("position");
     assert!(p.z.abs() < 0.05, "landed at z {}", p.z);
-    assert!((p.y + 0.3).abs() < 0.1, "landed below the guided point: {p:?}");
+    assert!(
+        (p.y + 0.3).abs() < 0.1,
+        "landed below the guided point: {p:?}"
+    );
 }
 
 /// A wire item (the caller numbers them).
-fn it(command: MavCmd, frame: MavFrame, p: [f32; 4], x: i32, y: i32, z: f32) -> MISSION_ITEM_INT_DATA {
+fn it(
+    command: MavCmd,
+    frame: MavFrame,
+    p: [f32; 4],
+    x: i32,
+    y: i32,
+    z: f32,
+) -> MISSION_ITEM_INT_DATA {
     MISSION_ITEM_INT_DATA {
         param1: p[0],
         param2: p[1],
@@ -291,7 +308,14 @@ fn missions_have_home_at_seq_0_and_auto_needs_a_takeoff() {
     let local = MavFrame::MAV_FRAME_LOCAL_NED;
     let none = MavFrame::MAV_FRAME_MISSION;
     // Row 0: a made-up home (the vehicle keeps its own).
-    let home = it(MavCmd::MAV_CMD_NAV_WAYPOINT, MavFrame::MAV_FRAME_GLOBAL_INT, [0.0; 4], 1, 1, 99.0);
+    let home = it(
+        MavCmd::MAV_CMD_NAV_WAYPOINT,
+        MavFrame::MAV_FRAME_GLOBAL_INT,
+        [0.0; 4],
+        1,
+        1,
+        99.0,
+    );
     let wp = it(MavCmd::MAV_CMD_NAV_WAYPOINT, local, [0.0; 4], 5000, 0, -1.0);
     let land = it(MavCmd::MAV_CMD_NAV_LAND, none, [0.0; 4], 0, 0, 0.0);
     let takeoff = it(
@@ -306,7 +330,12 @@ fn missions_have_home_at_seq_0_and_auto_needs_a_takeoff() {
     // Without a take-off item: uploaded, but AUTO from the floor is refused.
     let bad = numbered(vec![home.clone(), wp.clone(), land.clone()]);
     let up = g.upload_mission(&bad);
-    assert_eq!(up.result(), Some(MavMissionResult::MAV_MISSION_ACCEPTED), "{:?}", g.full_texts());
+    assert_eq!(
+        up.result(),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED),
+        "{:?}",
+        g.full_texts()
+    );
     assert_eq!(
         mode(&mut g, AUTO),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
@@ -320,23 +349,46 @@ fn missions_have_home_at_seq_0_and_auto_needs_a_takeoff() {
 
     let good = numbered(vec![home, takeoff, wp, land]);
     let up = g.upload_mission(&good);
-    assert_eq!(up.result(), Some(MavMissionResult::MAV_MISSION_ACCEPTED), "{:?}", g.full_texts());
+    assert_eq!(
+        up.result(),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED),
+        "{:?}",
+        g.full_texts()
+    );
     // Download: 4 rows, row 0 the vehicle's home (global, near the origin,
     // not the uploaded 1e-7°), rows 1.. as uploaded.
     let back = g.download_mission().expect("download");
     assert_eq!(back.len(), 4);
     let origin = autopilot::config::Config::default().gcs.origin;
     assert_eq!(back[0].frame, MavFrame::MAV_FRAME_GLOBAL_INT);
-    assert!(((f64::from(back[0].x) * 1e-7) - origin.lat_deg).abs() < 1e-5, "{:?}", back[0]);
-    assert!((f64::from(back[0].z) - origin.alt_m).abs() < 0.1, "{:?}", back[0]);
+    assert!(
+        ((f64::from(back[0].x) * 1e-7) - origin.lat_deg).abs() < 1e-5,
+        "{:?}",
+        back[0]
+    );
+    assert!(
+        (f64::from(back[0].z) - origin.alt_m).abs() < 0.1,
+        "{:?}",
+        back[0]
+    );
     for (a, b) in good.iter().zip(&back).skip(1) {
-        assert_eq!((a.command, a.x, a.y, a.z), (b.command, b.x, b.y, b.z), "row {}", a.seq);
+        assert_eq!(
+            (a.command, a.x, a.y, a.z),
+            (b.command, b.x, b.y, b.z),
+            "row {}",
+            a.seq
+        );
     }
 
     // GUIDED, arm, AUTO: take-off, waypoint 0.5 m north, land, disarm.
     assert_eq!(mode(&mut g, GUIDED), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert_eq!(g.arm(), Some(MavResult::MAV_RESULT_ACCEPTED));
-    assert_eq!(mode(&mut g, AUTO), Some(MavResult::MAV_RESULT_ACCEPTED), "{:?}", g.full_texts());
+    assert_eq!(
+        mode(&mut g, AUTO),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "{:?}",
+        g.full_texts()
+    );
     assert!(wait_mode(&mut g, AUTO, Some(true), secs(3.0)));
     let mut reached = Vec::new();
     let mut max_x = f32::MIN;
@@ -349,13 +401,23 @@ fn missions_have_home_at_seq_0_and_auto_needs_a_takeoff() {
         matches!(m, MavMessage::HEARTBEAT(h)
             if !h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
     });
-    assert!(done.is_some(), "not landed and disarmed; {:?}", g.full_texts());
+    assert!(
+        done.is_some(),
+        "not landed and disarmed; {:?}",
+        g.full_texts()
+    );
     // Items reached are numbered as the ground station numbered them (home 0).
-    assert!(reached.contains(&1) && reached.contains(&2), "reached {reached:?}");
+    assert!(
+        reached.contains(&1) && reached.contains(&2),
+        "reached {reached:?}"
+    );
     assert!(!reached.contains(&0), "home is not flown: {reached:?}");
     assert!((max_x - 0.5).abs() < 0.1, "waypoint x reached {max_x}");
     let p = g.local_position().expect("position");
-    assert!(p.z.abs() < 0.05 && (p.x - 0.5).abs() < 0.1, "landed at {p:?}");
+    assert!(
+        p.z.abs() < 0.05 && (p.x - 0.5).abs() < 0.1,
+        "landed at {p:?}"
+    );
 }
 
 #[test]
@@ -368,12 +430,24 @@ fn qb_items_upload_and_download_as_in_px4() {
         origin: autopilot::config::Config::default().gcs.origin,
         home_z_m: 0.0,
     };
-    let wire = autopilot::shell::gcs::mission_frames::upload_items(&items, &frames)
-        .expect("wire items");
-    let home = it(MavCmd::MAV_CMD_NAV_WAYPOINT, MavFrame::MAV_FRAME_GLOBAL_INT, [0.0; 4], 0, 0, 0.0);
+    let wire =
+        autopilot::shell::gcs::mission_frames::upload_items(&items, &frames).expect("wire items");
+    let home = it(
+        MavCmd::MAV_CMD_NAV_WAYPOINT,
+        MavFrame::MAV_FRAME_GLOBAL_INT,
+        [0.0; 4],
+        0,
+        0,
+        0.0,
+    );
     let list = numbered(std::iter::once(home).chain(wire.iter().cloned()).collect());
     let up = g.upload_mission(&list);
-    assert_eq!(up.result(), Some(MavMissionResult::MAV_MISSION_ACCEPTED), "{:?}", g.full_texts());
+    assert_eq!(
+        up.result(),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED),
+        "{:?}",
+        g.full_texts()
+    );
     let back = g.download_mission().expect("download");
     assert_eq!(back.len(), wire.len() + 1);
     let qb = back[1..]
@@ -383,8 +457,22 @@ fn qb_items_upload_and_download_as_in_px4() {
     assert!(qb >= 2, "QB_* items kept: {qb}");
     for (a, b) in wire.iter().zip(&back[1..]) {
         assert_eq!(
-            (a.command, a.param1.to_bits(), a.param2.to_bits(), a.x, a.y, a.z.to_bits()),
-            (b.command, b.param1.to_bits(), b.param2.to_bits(), b.x, b.y, b.z.to_bits()),
+            (
+                a.command,
+                a.param1.to_bits(),
+                a.param2.to_bits(),
+                a.x,
+                a.y,
+                a.z.to_bits()
+            ),
+            (
+                b.command,
+                b.param1.to_bits(),
+                b.param2.to_bits(),
+                b.x,
+                b.y,
+                b.z.to_bits()
+            ),
             "item {}",
             b.seq
         );

@@ -76,7 +76,8 @@ class MavProxy:
         self.proc.stdin.flush()
 
     def output(self) -> str:
-        self._out.flush()
+        if not self._out.closed:
+            self._out.flush()
         return self.out_path.read_text(errors="replace")
 
     def wait_output(self, needle: str, timeout: float) -> str:

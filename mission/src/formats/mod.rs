@@ -104,10 +104,7 @@ impl Format {
 /// reads, a command the mission converter knows, finite x, y, z in a
 /// positional frame. `at(field)` gives the (line, column) of a field: 0
 /// frame, 1 command, 2 x, 3 y, 4 z.
-pub(crate) fn check_row(
-    r: &Row,
-    at: impl Fn(usize) -> (usize, usize),
-) -> Result<(), FormatError> {
+pub(crate) fn check_row(r: &Row, at: impl Fn(usize) -> (usize, usize)) -> Result<(), FormatError> {
     let err = |field: usize, what: String| {
         let (line, column) = at(field);
         FormatError { line, column, what }
@@ -115,7 +112,10 @@ pub(crate) fn check_row(
     if !FRAMES.contains(&r.frame) {
         return Err(err(
             0,
-            format!("frame {} not supported (0-6: global, local, mission)", r.frame),
+            format!(
+                "frame {} not supported (0-6: global, local, mission)",
+                r.frame
+            ),
         ));
     }
     if crate::items::cmd::name(r.command).is_none() {
@@ -132,7 +132,10 @@ pub(crate) fn check_row(
 }
 
 /// Checks a home position.
-pub(crate) fn check_home(h: &Home, at: impl Fn(usize) -> (usize, usize)) -> Result<(), FormatError> {
+pub(crate) fn check_home(
+    h: &Home,
+    at: impl Fn(usize) -> (usize, usize),
+) -> Result<(), FormatError> {
     let names = ["latitude", "longitude", "altitude"];
     let limits = [90.0, 180.0, 1e5];
     for i in 0..3 {

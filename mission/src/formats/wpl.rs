@@ -116,7 +116,12 @@ pub fn read(text: &str) -> Result<FileMission, FormatError> {
                 .parse::<u32>()
                 .ok()
                 .filter(|v| *v <= max)
-                .ok_or_else(|| err(col, format!("'{}' is not an integer 0..={max}", fields[col])))
+                .ok_or_else(|| {
+                    err(
+                        col,
+                        format!("'{}' is not an integer 0..={max}", fields[col]),
+                    )
+                })
         };
         let real = |col: usize| -> Result<f64, FormatError> {
             fields[col]

@@ -43,12 +43,7 @@ fn denied(text: String) -> Answer {
 
 /// The commands whose ArduCopter meaning differs from PX4's; None: the common
 /// handling (commands.rs) applies.
-pub fn execute(
-    gcs: &mut Gcs,
-    peer: PeerId,
-    cmd: &CommandIn,
-    v: &mut Vehicle,
-) -> Option<Answer> {
+pub fn execute(gcs: &mut Gcs, peer: PeerId, cmd: &CommandIn, v: &mut Vehicle) -> Option<Answer> {
     let p = cmd.params;
     let shown = gcs.copter.shown(v.commander.mode());
     Some(match cmd.cmd? {
@@ -128,11 +123,12 @@ pub fn execute(
         MavCmd::MAV_CMD_NAV_LAND | MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
             let r = commands::execute_common(gcs, peer, cmd, v);
             if r.0 == MavResult::MAV_RESULT_ACCEPTED {
-                gcs.copter.select(if cmd.cmd == Some(MavCmd::MAV_CMD_NAV_LAND) {
-                    copter::LAND
-                } else {
-                    copter::RTL
-                });
+                gcs.copter
+                    .select(if cmd.cmd == Some(MavCmd::MAV_CMD_NAV_LAND) {
+                        copter::LAND
+                    } else {
+                        copter::RTL
+                    });
             }
             r
         }
@@ -214,7 +210,12 @@ pub fn set_mode_command(s: &SET_MODE_DATA) -> CommandIn {
 /// A position target in GUIDED: fly there and hold it (mode_guided.cpp: the
 /// target stays until the next; no stream needed). Refused outside GUIDED and
 /// on the floor.
-fn guided_target(gcs: &mut Gcs, pos_m: [f64; 3], yaw_rad: f64, v: &mut Vehicle) -> Result<(), String> {
+fn guided_target(
+    gcs: &mut Gcs,
+    pos_m: [f64; 3],
+    yaw_rad: f64,
+    v: &mut Vehicle,
+) -> Result<(), String> {
     if !gcs.copter.guided(v.commander.mode()) {
         return Err("Position target ignored: not in GUIDED (mode guided first)".into());
     }
@@ -241,7 +242,8 @@ fn stream_refused(gcs: &mut Gcs, peer: PeerId, kind: u32, why: &str) {
 
 fn velocity_refused(gcs: &mut Gcs, peer: PeerId) {
     if gcs.acks.warn_once(peer, 0x4703) {
-        let text = "GUIDED: only position targets are flown here (velocity/acceleration-only ignored)";
+        let text =
+            "GUIDED: only position targets are flown here (velocity/acceleration-only ignored)";
         gcs.text_to(peer, MavSeverity::MAV_SEVERITY_WARNING, text);
     }
 }
@@ -286,7 +288,9 @@ pub fn setpoint_global(
         return;
     }
     let frame = match s.coordinate_frame {
-        MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => MavFrame::MAV_FRAME_GLOBAL_INT,
+        MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => {
+            MavFrame::MAV_FRAME_GLOBAL_INT
+        }
         MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT => {
             MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         }
@@ -331,11 +335,7 @@ pub fn setpoint_global(
     }
 }
 
-fn position_of(
-    gcs: &Gcs,
-    item: &MISSION_ITEM_INT_DATA,
-    v: &Vehicle,
-) -> Result<[f64; 3], String> {
+fn position_of(gcs: &Gcs, item: &MISSION_ITEM_INT_DATA, v: &Vehicle) -> Result<[f64; 3], String> {
     let r = FrameRef {
         origin: gcs.origin,
         home_z_m: v.commander.home_m().z,
@@ -348,8 +348,8 @@ fn position_of(
 /// LAT LON ALT`), answered with a MISSION_ACK (ACCEPTED, or ERROR with a
 /// STATUSTEXT) and not stored.
 pub fn guided_item(gcs: &mut Gcs, m: &Incoming, item: &MISSION_ITEM_INT_DATA, v: &mut Vehicle) {
-    let target = guided_item_target(gcs, item, v)
-        .and_then(|pos| guided_target(gcs, pos, f64::NAN, v));
+    let target =
+        guided_item_target(gcs, item, v).and_then(|pos| guided_target(gcs, pos, f64::NAN, v));
     let result = match target {
         Ok(()) => MavMissionResult::MAV_MISSION_ACCEPTED,
         Err(why) => {
@@ -424,7 +424,9 @@ pub fn without_home(list: &[MISSION_ITEM_INT_DATA]) -> Vec<MISSION_ITEM_INT_DATA
 pub fn dress(msg: &mut MavMessage, state: &CopterModeState) {
     match msg {
         MavMessage::HEARTBEAT(h) => {
-            let armed = h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+            let armed = h
+                .base_mode
+                .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
             let mode = FlightMode::from_custom_mode(h.custom_mode).unwrap_or(FlightMode::Posctl);
             let n = state.shown(mode);
             let mut base = MavModeFlag::from_bits_truncate(flavour::copter_base_mode_bits(n));
@@ -471,7 +473,9 @@ mod tests {
         };
         assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
         assert_eq!(h.custom_mode, 4, "GUIDED");
-        assert!(h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+        assert!(h
+            .base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
         assert!(h
             .base_mode
             .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
