@@ -190,8 +190,8 @@ mod tests {
                 let again = file_to_mission(&read, &origin, &file.name)
                     .unwrap_or_else(|e| panic!("{name} {format:?}: {e}"));
                 let (a, b) = (
-                    serde_json::to_value(&file.plan).expect("json"),
-                    serde_json::to_value(&again.plan).expect("json"),
+                    serde_json::to_value(file.plan).expect("json"),
+                    serde_json::to_value(again.plan).expect("json"),
                 );
                 close(&a, &b, "plan").unwrap_or_else(|e| panic!("{name} {format:?}: {e}"));
                 for k in 0..3 {

@@ -92,9 +92,9 @@ class MavProxy:
     def stop(self) -> None:
         if self.proc.poll() is None:
             try:
-                self.send("exit")
+                self.proc.stdin.close()  # end of input: MAVProxy exits
                 self.proc.wait(timeout=5)
-            except (AssertionError, OSError, subprocess.TimeoutExpired):
+            except (OSError, subprocess.TimeoutExpired):
                 self.proc.kill()
                 self.proc.wait()
         self._out.close()

@@ -2,9 +2,9 @@
 //! Mission Planner (pymavlink `mavwp.py` reads and writes it so).
 //!
 //! ```text
-//! QGC WPL 110
-//! 0	1	0	16	0	0	0	0	43.07	-89.40	270.0	1
-//! 1	0	3	22	0	0	0	nan	0	0	1.2	1
+//! QGC WPL 110   (fields tab-separated in the file; spaces here)
+//! 0  1  0  16  0  0  0  0  43.07  -89.40  270.0  1
+//! 1  0  3  22  0  0  0  nan  0  0  1.2  1
 //! ```
 //!
 //! A header line, then one line per item, 12 fields separated by tabs (any
