@@ -419,7 +419,7 @@ pub fn without_home(list: &[MISSION_ITEM_INT_DATA]) -> Vec<MISSION_ITEM_INT_DATA
 }
 
 /// Outgoing messages in ArduPilot's dress: HEARTBEAT (autopilot, mode number,
-/// base mode), AUTOPILOT_VERSION (capabilities), PARAM_VALUE (integers
+/// base mode), CURRENT_MODE (the mode number), AUTOPILOT_VERSION (capabilities), PARAM_VALUE (integers
 /// C-cast).
 pub fn dress(msg: &mut MavMessage, state: &CopterModeState) {
     match msg {
@@ -437,6 +437,11 @@ pub fn dress(msg: &mut MavMessage, state: &CopterModeState) {
             h.mavtype = MavType::MAV_TYPE_QUADROTOR;
             h.custom_mode = n;
             h.base_mode = base;
+        }
+        MavMessage::CURRENT_MODE(c) => {
+            let mode = FlightMode::from_custom_mode(c.custom_mode).unwrap_or(FlightMode::Posctl);
+            c.custom_mode = state.shown(mode);
+            c.intended_custom_mode = c.custom_mode;
         }
         MavMessage::AUTOPILOT_VERSION(a) => {
             use MavProtocolCapability as C;
