@@ -14,6 +14,7 @@ pub mod mission_files;
 pub mod modes;
 pub mod params;
 pub mod pilot;
+pub mod profile;
 pub mod sim;
 
 /// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of

@@ -38,6 +38,12 @@ enum RefArg {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum ProfileArg {
+    Lab,
+    Px4Sitl,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum CtrlArg {
     Lars,
     Rgtc,
@@ -174,6 +180,12 @@ enum Cmd {
         /// MAVProxy, Mission Planner): overrides the configuration's gcs.flavour.
         #[arg(long, value_enum)]
         flavour: Option<FlavourArg>,
+        /// Defaults to start with: `lab` (the paper's lab, default) or `px4-sitl`
+        /// (PX4 SITL's home, honouring PX4_HOME_LAT/_LON/_ALT, take-off height,
+        /// wide geofence, OFFBOARD entry, orbit; docs/mavlink.md "Profiles").
+        /// Overrides the configuration's `profile`.
+        #[arg(long, value_enum)]
+        profile: Option<ProfileArg>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -327,7 +339,14 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             param_file,
             signing_key,
             flavour,
+            profile,
         } => {
+            let profile = match profile {
+                Some(ProfileArg::Lab) => autopilot::profile::Profile::Lab,
+                Some(ProfileArg::Px4Sitl) => autopilot::profile::Profile::Px4Sitl,
+                None => cfg.profile,
+            };
+            profile.apply(&mut cfg, |k| std::env::var(k).ok())?;
             if let Some(f) = flavour {
                 cfg.gcs.flavour = f.into();
             }
