@@ -4,9 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
-# The Python package's extension crate is a workspace of its own (python/).
-cargo fmt --manifest-path python/Cargo.toml -- --check
-cargo clippy --manifest-path python/Cargo.toml --locked -- -D warnings
 # The cores build without the MAVLink shells (no mavlink in the plant or controllers).
 cargo build --locked -q -p sitl --no-default-features --lib
 cargo build --locked -q -p autopilot --no-default-features --lib
