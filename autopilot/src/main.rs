@@ -92,6 +92,10 @@ enum Cmd {
         /// accept only signed commands (docs/mavlink.md "Signing").
         #[arg(long, value_name = "FILE")]
         signing_key: Option<PathBuf>,
+        /// Serve the live browser view (docs/view.md) on ADDR:PORT (default
+        /// 127.0.0.1:8088; port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = shell::view::DEFAULT_ADDR)]
+        view: Option<std::net::SocketAddr>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -116,6 +120,19 @@ enum Cmd {
         /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
         #[arg(long, conflicts_with = "sim")]
         sim_tcp: bool,
+        /// Serve the live browser view (docs/view.md) on ADDR:PORT (default
+        /// 127.0.0.1:8088; port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = shell::view::DEFAULT_ADDR)]
+        view: Option<std::net::SocketAddr>,
+    },
+    /// Replay a recorded flight in the browser (docs/view.md): autopilot.csv and
+    /// truth.csv of LOGDIR, with a time slider, play/pause and speed x0.25-x16.
+    View {
+        /// A flight's log folder (printed by `autopilot fly` and `autopilot sitl`).
+        logdir: PathBuf,
+        /// Where to serve it (port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", default_value = shell::view::DEFAULT_ADDR)]
+        addr: std::net::SocketAddr,
     },
     /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
     Repro {
@@ -228,6 +245,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             tcp,
             param_file,
             signing_key,
+            view,
         } => {
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
@@ -258,6 +276,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_tcp_port: tcp,
                 param_file,
                 signing_key,
+                view,
             };
             run.serve().map_err(|e| e.to_string())
         }
@@ -271,6 +290,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             log_root,
             sim,
             sim_tcp,
+            view,
         } => {
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
@@ -293,9 +313,11 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_tcp_port: None,
                 param_file: None,
                 signing_key: None,
+                view,
             };
             run.fly(&file, json).map_err(|e| e.to_string())
         }
+        Cmd::View { logdir, addr } => shell::view::serve_replay(&cfg, &logdir, addr),
         Cmd::Repro {
             json,
             reference,
@@ -392,6 +414,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_tcp_port: None,
                 param_file: None,
                 signing_key: None,
+                view: None,
             };
             let mut rtf = Vec::new();
             let mut peaks = (0u64, 0u64);

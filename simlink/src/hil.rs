@@ -18,7 +18,7 @@ use crate::{Mat3, Vec3};
 use mavlink::dialects::common::{
     HilActuatorControlsFlags, HilSensorUpdatedFlags, MavAutopilot, MavEstimatorType, MavFrame,
     MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
-    HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, ODOMETRY_DATA,
+    HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, LOCAL_POSITION_NED_DATA, ODOMETRY_DATA,
 };
 use mavlink::Message;
 use serde::{Deserialize, Serialize};
@@ -256,6 +256,40 @@ pub fn encode_truth(m: &TruthMsg, origin: &GeoOrigin) -> MavMessage {
         yacc: round_i16(a.y),
         zacc: round_i16(a.z),
     })
+}
+
+/// LOCAL_POSITION_NED with the true position (and velocity) as f32 metres,
+/// sent by `sitl --precise-truth` in the same batch right after
+/// HIL_STATE_QUATERNION: the browser view (docs/view.md) draws truth to better
+/// than 1 mm, which HIL_STATE_QUATERNION's lat/lon (1e-7 deg, about 1.1 cm)
+/// cannot carry. f32 in a 3 m lab: under 1 µm. `time_boot_ms` is the step's
+/// time in ms (the batch, not this field, ties it to the step's µs).
+pub fn encode_truth_position(time_us: u64, pos_m: &Vec3, vel_mps: &Vec3) -> MavMessage {
+    let p = ned_from_world(pos_m);
+    let v = ned_from_world(vel_mps);
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: (time_us / 1000).min(u64::from(u32::MAX)) as u32,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+    })
+}
+
+/// The world-frame true position of [`encode_truth_position`]; None for any
+/// other message or a non-finite position.
+pub fn decode_truth_position(msg: &MavMessage) -> Option<Vec3> {
+    match msg {
+        MavMessage::LOCAL_POSITION_NED(d) => {
+            let ned = Vec3::new(f64::from(d.x), f64::from(d.y), f64::from(d.z));
+            ned.iter()
+                .all(|c| c.is_finite())
+                .then(|| world_from_ned(&ned))
+        }
+        _ => None,
+    }
 }
 
 /// HIL_ACTUATOR_CONTROLS: controls[0..4] = rotor_frac, the rest 0; mode has
@@ -524,6 +558,17 @@ mod tests {
         assert!((back.accel_mps2 - m.accel_mps2).abs().max() <= 0.5 * MG_MPS2 + 1e-9);
         assert!((back.rot - m.rot).abs().max() < F32_ABS);
         assert!((back.rate_radps - m.rate_radps).abs().max() < F32_ABS);
+    }
+
+    #[test]
+    fn truth_position_round_trip_under_a_micrometre() {
+        let p = Vec3::new(1.234_567_8, -0.987_654_3, 1.5);
+        let v = Vec3::new(0.1, -0.2, 0.3);
+        let wired = wire(&encode_truth_position(12_345_678, &p, &v));
+        let back = decode_truth_position(&wired).unwrap();
+        // f32 of a value under 2 m: relative 6e-8, i.e. below 0.2 µm.
+        assert!((back - p).abs().max() < 1e-6, "{back:?}");
+        assert!(decode_truth_position(&encode_heartbeat(4)).is_none());
     }
 
     #[test]

@@ -15,6 +15,8 @@ pub struct SitlArgs<'a> {
     pub listen: String,
     pub log_dir: &'a Path,
     pub start: (f64, f64, f64),
+    /// Ask for the f32 truth position (the browser view, docs/view.md).
+    pub precise_truth: bool,
 }
 
 /// A running `sitl`; dropping it reaps (or kills) the process.
@@ -64,6 +66,9 @@ impl SitlChild {
             .stdin(Stdio::null());
         if let Some(c) = args.config {
             cmd.arg("--config").arg(c);
+        }
+        if args.precise_truth {
+            cmd.arg("--precise-truth");
         }
         let child = cmd
             .spawn()

@@ -217,6 +217,9 @@ pub struct LoopSetup<'a> {
     pub nominal_dt_s: f64,
     pub origin: GeoOrigin,
     pub stop: &'a Stop,
+    /// The browser view's tap (`--view`, docs/view.md): a decimated frame into a
+    /// lock-free queue, no system call.
+    pub view: Option<&'a super::view::Tap>,
 }
 
 /// MAV_STATE_POWEROFF heartbeat: tells `sitl` the flight is over (it exits 0).
@@ -270,6 +273,16 @@ pub fn run(
                 Ok((_, msg)) => match hil::decode(&msg, &setup.origin) {
                     Ok(HilMsg::Imu(m)) => break m,
                     Ok(HilMsg::Mocap(m)) => pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot),
+                    Ok(HilMsg::Truth(m)) => {
+                        if let Some(v) = setup.view {
+                            v.on_truth(&m);
+                        }
+                    }
+                    Ok(HilMsg::Other(_)) => {
+                        if let (Some(v), Some(p)) = (setup.view, hil::decode_truth_position(&msg)) {
+                            v.on_precise_position(&p);
+                        }
+                    }
                     Ok(_) => {}
                     Err(_) => stats.bad_messages += 1,
                 },
@@ -362,6 +375,9 @@ pub fn run(
             &out,
             pilot.healthy(t_us),
         )?;
+        if let Some(v) = setup.view.filter(|v| v.due(t_us)) {
+            v.publish(super::view::tick_frame(t_us, &cmd, &out));
+        }
         let cpu_logged = thread_cpu_us();
         driver.after_tick(t_us, &cmd, &out);
         let period_us = setup.nominal_dt_s * 1e6;

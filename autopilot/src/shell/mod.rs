@@ -11,6 +11,7 @@ pub mod reference;
 pub mod serve;
 pub mod session;
 pub mod signals;
+pub mod view;
 
 /// How a flight through the two processes may fail (each maps to an exit code).
 #[derive(Debug, thiserror::Error)]

@@ -8,6 +8,7 @@ use super::lockstep::{self, Driver, DriverCommand, LoopEnd, LoopSetup, LoopStats
 use super::logs::{new_log_dir, peak_rss_kb, AutopilotLog, Truth};
 use super::serve::{Monitor, ServeDriver};
 use super::signals::Stop;
+use super::view::{Scene, Tap, ViewServer};
 use super::{ShellError, Speed};
 use crate::commander::{Commander, CommanderConfig};
 use crate::config::Config;
@@ -52,6 +53,8 @@ pub struct Session<'a> {
     pub param_file: Option<PathBuf>,
     /// MAVLink 2 signing key file (`--signing-key`); None: signing off.
     pub signing_key: Option<PathBuf>,
+    /// Serve the browser view here (`--view`, docs/view.md); None: no viewer.
+    pub view: Option<std::net::SocketAddr>,
 }
 
 /// Mission mode: the Appendix B commander, recording what it flew.
@@ -123,6 +126,7 @@ struct Running {
     pilot: Pilot,
     stop: Stop,
     system_id: u8,
+    view: Option<(Tap, ViewServer)>,
 }
 
 impl Session<'_> {
@@ -137,7 +141,12 @@ impl Session<'_> {
         Ok(())
     }
 
-    fn start(&self, name: &str, start: (f64, f64, f64)) -> Result<Running, ShellError> {
+    fn start(
+        &self,
+        name: &str,
+        start: (f64, f64, f64),
+        path: Vec<[f64; 3]>,
+    ) -> Result<Running, ShellError> {
         self.check()?;
         let stop = Stop::install()?;
         let log_dir = new_log_dir(self.log_root, name)?;
@@ -166,6 +175,7 @@ impl Session<'_> {
             listen: listen.clone(),
             log_dir: &log_dir,
             start,
+            precise_truth: self.view.is_some(),
         })?;
         // Retry until the simulator listens; give up if it died or after 10 s.
         let began = Instant::now();
@@ -195,7 +205,25 @@ impl Session<'_> {
         }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);
+        let view = match self.view {
+            Some(addr) => {
+                let mut scene = Scene::new(
+                    "live",
+                    name.to_string(),
+                    self.cfg.autopilot.airframe.arm_m,
+                    self.cfg.sim.vehicle.rotor_max_n,
+                );
+                scene.path_m = path;
+                let (tap, queue, counters) = Tap::new();
+                let server = ViewServer::live(addr, &scene, queue, counters)
+                    .map_err(|e| ShellError::Setup(format!("--view {addr}: {e}")))?;
+                eprintln!("autopilot: view at http://{}/", server.addr());
+                Some((tap, server))
+            }
+            None => None,
+        };
         Ok(Running {
+            view,
             child,
             link,
             log_dir,
@@ -223,6 +251,7 @@ impl Session<'_> {
             nominal_dt_s: 1.0 / self.cfg.autopilot.control_rate_hz,
             origin: simlink::frames::GeoOrigin::default(),
             stop: &r.stop,
+            view: r.view.as_ref().map(|(tap, _)| tap),
         };
         let child = &mut r.child;
         let result = lockstep::run(
@@ -303,7 +332,7 @@ impl Session<'_> {
             }
             None => None,
         };
-        let mut r = self.start("sitl", (0.0, 0.0, 0.0))?;
+        let mut r = self.start("sitl", (0.0, 0.0, 0.0), Vec::new())?;
         r.pilot.apply_config(&params.config().autopilot);
         let origin = self.cfg.gcs.origin;
         let gcs = Gcs::open(&GcsSetup {
@@ -365,6 +394,9 @@ impl Session<'_> {
                 c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns
             ),
         );
+        if let Some(line) = stop_view(&mut r) {
+            driver.gcs.log_event(stats.last_t_us, &line);
+        }
         driver.gcs.flush();
         eprintln!(
             "autopilot: {} control ticks, {} over the {:.1} ms period in CPU time (longest {} µs); {} ground-station frames dropped as malformed, {} by the signing policy",
@@ -432,7 +464,12 @@ impl Session<'_> {
         let (p0, _) = flight.start_pose();
         let yaw = flight.start_yaw_rad();
         let began = Instant::now();
-        let mut r = self.start(&file.name, (p0.x, p0.y, yaw))?;
+        let path = if self.view.is_some() {
+            super::view::planned_path(file)
+        } else {
+            Vec::new()
+        };
+        let mut r = self.start(&file.name, (p0.x, p0.y, yaw), path)?;
         let sitl_pid = r.child.pid();
         let monitor = self
             .link_specs()
@@ -449,6 +486,9 @@ impl Session<'_> {
         };
         let mut stats = LoopStats::default();
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
+        if let Some(line) = stop_view(&mut r) {
+            append_event(&r.log_dir, stats.last_t_us, &line);
+        }
         let status = r.child.finish(Duration::from_secs(5));
         let wall_s = began.elapsed().as_secs_f64();
         let end_us = match end {
@@ -498,6 +538,28 @@ impl Session<'_> {
             autopilot_peak_kb: peak_rss_kb("self"),
             sitl_peak_kb: driver.sitl_peak_kb,
         }))
+    }
+}
+
+/// Stops the viewer (if any); prints and returns its counts line.
+fn stop_view(r: &mut Running) -> Option<String> {
+    let (_, server) = r.view.take()?;
+    let line = format!("VIEW {}", server.stop());
+    eprintln!("autopilot: {line}");
+    Some(line)
+}
+
+/// Appends one line to the flight's events.log (`autopilot fly` has no
+/// ground-station logger; the same format: sim time first).
+fn append_event(dir: &Path, t_us: u64, line: &str) {
+    use std::io::Write;
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("events.log"))
+        .and_then(|mut f| writeln!(f, "{:.3} {line}", t_us as f64 * 1e-6));
+    if let Err(e) = written {
+        eprintln!("autopilot: warning: events.log: {e}");
     }
 }
 

@@ -51,6 +51,10 @@ struct ServeArgs {
     /// No listening or statistics lines (warnings and errors still print).
     #[arg(long)]
     quiet: bool,
+    /// Also send the true position as f32 LOCAL_POSITION_NED each step (the
+    /// autopilot's `--view` asks for it: HIL_STATE_QUATERNION carries ~1 cm).
+    #[arg(long)]
+    precise_truth: bool,
 }
 
 #[derive(Subcommand)]
@@ -128,6 +132,7 @@ pub fn main() -> ExitCode {
                 start_xy_yaw: [x, y, yaw],
                 parent_pid: a.parent_pid,
                 quiet: a.quiet,
+                precise_truth: a.precise_truth,
             };
             ExitCode::from(serve::serve(&cfg.sim, &opts))
         }

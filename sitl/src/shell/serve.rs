@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use simlink::common::MavMessage;
 use simlink::{
-    decode, encode_imu, encode_mocap, encode_truth, CsvLog, Endpoint, GeoOrigin, HilMsg, ImuMsg,
+    decode, encode_imu, encode_mocap, encode_truth, encode_truth_position, CsvLog, Endpoint, GeoOrigin, HilMsg, ImuMsg,
     Link, LinkError, Listener, MocapMsg, TruthMsg,
 };
 use sitl::{SimConfig, StepOutput, Stepper};
@@ -70,6 +70,9 @@ pub struct ServeOptions {
     pub start_xy_yaw: [f64; 3],
     pub parent_pid: Option<u32>,
     pub quiet: bool,
+    /// Also send the true position as f32 LOCAL_POSITION_NED after each
+    /// HIL_STATE_QUATERNION (`--precise-truth`, for the autopilot's browser view).
+    pub precise_truth: bool,
 }
 
 /// Why serving ended.
@@ -290,6 +293,7 @@ fn send_batch(
     origin: &GeoOrigin,
     log: &mut Option<CsvLog>,
     row: &mut [f64; VALUES],
+    precise_truth: bool,
 ) -> Result<(), End> {
     let truth = TruthMsg {
         time_us: out.time_us,
@@ -302,6 +306,12 @@ fn send_batch(
     let send = |link: &mut Link, m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
     if out.truth_delivered {
         send(link, &encode_truth(&truth, origin))?;
+        if precise_truth {
+            send(
+                link,
+                &encode_truth_position(out.time_us, &truth.pos_m, &truth.vel_mps),
+            )?;
+        }
     }
     if let Some(m) = &out.mocap {
         let mocap = MocapMsg {
@@ -375,7 +385,7 @@ fn run(
     let mut row = [0.0; VALUES];
     let mut pace_anchor = Duration::ZERO;
     let mut out = stepper.start();
-    if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
+    if let Err(end) = send_batch(link, &out, &origin, log, &mut row, opts.precise_truth) {
         return end;
     }
     loop {
@@ -458,7 +468,7 @@ fn run(
                 pace_anchor += elapsed - due;
             }
         }
-        if let Err(end) = send_batch(link, &out, &origin, log, &mut row) {
+        if let Err(end) = send_batch(link, &out, &origin, log, &mut row, opts.precise_truth) {
             return end;
         }
     }
