@@ -487,6 +487,10 @@ impl Session<'_> {
         let mut stats = LoopStats::default();
         let end = self.run_loop(&mut r, &mut driver, &mut stats);
         if let Some(line) = stop_view(&mut r) {
+            eprintln!(
+                "autopilot: lockstep: {} ticks missed in simulation time",
+                stats.missed_ticks
+            );
             append_event(&r.log_dir, stats.last_t_us, &line);
         }
         let status = r.child.finish(Duration::from_secs(5));

@@ -606,6 +606,65 @@ fn stream_frames(mut ws: WebSocket<TcpStream>, shared: &Shared) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::shell::view::Tap;
+
+    fn frame(t_us: u64) -> Frame {
+        Frame {
+            t_us,
+            truth_m: [0.1, 0.2, 0.3],
+            rot: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            est_m: [0.1, 0.2, 0.3],
+            sp_m: [0.1, 0.2, 0.3],
+            sp_yaw_rad: 0.0,
+            rotor_n: [1.0; 4],
+            mode: "AUTO.MISSION",
+            phase: 2,
+            armed: true,
+        }
+    }
+
+    #[test]
+    fn a_client_that_never_reads_loses_frames_and_the_tap_never_waits() {
+        let (tap, queue, counters) = Tap::new();
+        let scene = Scene::new("live", "test".into(), 0.2, 3.0);
+        let server =
+            ViewServer::live("127.0.0.1:0".parse().unwrap(), &scene, queue, counters).unwrap();
+        let addr = server.addr();
+        // A stalled browser: handshake, then never read.
+        let stalled = TcpStream::connect(addr).unwrap();
+        let (_stalled_ws, _) = tungstenite::client(format!("ws://{addr}/ws"), stalled).unwrap();
+        // 60 000 frames (~25 MB of JSON) in bursts the pump can take.
+        let mut publishing = Duration::ZERO;
+        for burst in 0..60u64 {
+            for k in 0..1000u64 {
+                let t0 = Instant::now();
+                tap.publish(frame((burst * 1000 + k) * 20_000));
+                publishing += t0.elapsed();
+            }
+            std::thread::sleep(Duration::from_millis(15));
+        }
+        // A reading client meanwhile gets the history.
+        let reader = TcpStream::connect(addr).unwrap();
+        let (mut ws, _) = tungstenite::client(format!("ws://{addr}/ws"), reader).unwrap();
+        let mut got = 0usize;
+        while got < 1000 {
+            match ws.read().unwrap() {
+                Message::Text(t) => got += t.matches("\"t_us\"").count(),
+                _ => continue,
+            }
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let st = server.stop();
+        // Loopback socket buffers hold a few MB: the rest of 25 MB must be skipped.
+        assert!(st.frames_dropped > 10_000, "{st}");
+        assert_eq!(st.published, 60_000, "{st}");
+        assert_eq!(st.websockets, 2, "{st}");
+        // The tick's side is a few atomics: on average far below 20 µs (1 % of the
+        // 2 ms control period) even on a loaded 2-core machine (a single call can
+        // be pre-empted, so not the worst one).
+        let mean = publishing / 60_000;
+        assert!(mean < Duration::from_micros(20), "{mean:?}");
+    }
 
     #[test]
     fn routes_serve_the_page_and_nothing_else() {
