@@ -28,7 +28,7 @@ pub use csvlog::CsvLog;
 pub use frames::GeoOrigin;
 pub use hil::{
     decode, decode_truth_position, encode_actuators, encode_heartbeat, encode_imu, encode_mocap,
-    encode_truth, encode_truth_position,
-    ActuatorMsg, HilError, HilMsg, ImuMsg, MocapMsg, TruthMsg, SCALING_DOC,
+    encode_truth, encode_truth_position, ActuatorMsg, HilError, HilMsg, ImuMsg, MocapMsg, TruthMsg,
+    SCALING_DOC,
 };
 pub use transport::{Endpoint, Link, LinkError, LinkStats, Listener};

@@ -245,6 +245,11 @@ def test_live_view_in_chromium_draws_truth_and_changes_nothing(tmp_path):
             wait_for(lambda: state(drv).get("frames", 0) > 0, 20, "a viewer's frames")
             samples.append(state(drv))
         sent = bad_clients(url)
+        # The README's picture: the main tab well into the Lissajous (track phase).
+        drv.switch_to.window(main_tab)
+        wait_for(lambda: state(drv).get("phase") == 2 and state(drv)["t"] > 30.0, 60, "the track phase")
+        drv.save_screenshot(str(ARTIFACTS / "live-track.png"))
+        samples.append(state(drv))
         # Close four tabs, keep one until the flight ends.
         for h in tabs:
             if h != main_tab:

@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use simlink::common::MavMessage;
 use simlink::{
-    decode, encode_imu, encode_mocap, encode_truth, encode_truth_position, CsvLog, Endpoint, GeoOrigin, HilMsg, ImuMsg,
-    Link, LinkError, Listener, MocapMsg, TruthMsg,
+    decode, encode_imu, encode_mocap, encode_truth, encode_truth_position, CsvLog, Endpoint,
+    GeoOrigin, HilMsg, ImuMsg, Link, LinkError, Listener, MocapMsg, TruthMsg,
 };
 use sitl::{SimConfig, StepOutput, Stepper};
 

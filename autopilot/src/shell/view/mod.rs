@@ -106,13 +106,16 @@ pub struct TapCounters {
     pub overwritten: AtomicU64,
 }
 
+/// A batch's truth: time µs, position m, rotation (row-major).
+type BatchTruth = (u64, [f64; 3], [f64; 9]);
+
 /// The control tick's side: owned by the loop thread, touched once per tick.
 pub struct Tap {
     queue: Arc<ArrayQueue<Frame>>,
     counters: Arc<TapCounters>,
     next_us: Cell<u64>,
-    /// The latest truth of this batch: time, position, rotation.
-    truth: Cell<Option<(u64, [f64; 3], [f64; 9])>>,
+    /// The latest truth of this batch.
+    truth: Cell<Option<BatchTruth>>,
 }
 
 impl Tap {
@@ -166,7 +169,8 @@ impl Tap {
     /// Publishes the tick's frame (call when [`Tap::due`]); never blocks.
     pub fn publish(&self, mut frame: Frame) {
         let t = frame.t_us;
-        self.next_us.set((t / FRAME_PERIOD_US + 1) * FRAME_PERIOD_US);
+        self.next_us
+            .set((t / FRAME_PERIOD_US + 1) * FRAME_PERIOD_US);
         if let Some((tt, p, rot)) = self.truth.get() {
             if tt == t {
                 frame.truth_m = p;
@@ -250,7 +254,9 @@ pub fn serve_replay(
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
     eprintln!("autopilot: VIEW {}", server.stop());
-    Ok(std::process::ExitCode::from(128u8.saturating_add(signal as u8)))
+    Ok(std::process::ExitCode::from(
+        128u8.saturating_add(signal as u8),
+    ))
 }
 
 /// The mission's commanded path as flown by a perfect vehicle: the mission

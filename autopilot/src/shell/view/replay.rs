@@ -18,8 +18,7 @@ struct Table {
 
 impl Table {
     fn read(path: &Path) -> Result<Table, String> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let mut lines = text.lines();
         let header = lines
             .next()

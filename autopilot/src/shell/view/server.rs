@@ -212,7 +212,11 @@ impl ViewServer {
     }
 
     /// Serves recorded frames (replay): all of them at connect.
-    pub fn replay(addr: SocketAddr, scene: &Scene, frames: &[Frame]) -> std::io::Result<ViewServer> {
+    pub fn replay(
+        addr: SocketAddr,
+        scene: &Scene,
+        frames: &[Frame],
+    ) -> std::io::Result<ViewServer> {
         let json = frames
             .iter()
             .map(|f| Arc::from(frame_json(f, f64::NAN)))
@@ -431,7 +435,12 @@ fn serve_connection(mut stream: TcpStream, shared: &Shared) {
         Ok(Some(h)) => h,
         Ok(None) => {
             bump(&c.garbage);
-            respond(&mut stream, "400 Bad Request", "text/plain", "bad request\n");
+            respond(
+                &mut stream,
+                "400 Bad Request",
+                "text/plain",
+                "bad request\n",
+            );
             return;
         }
         // Closed or silent before a request: dropped, counted as garbage.
@@ -466,7 +475,7 @@ fn serve_connection(mut stream: TcpStream, shared: &Shared) {
                 "read-only: GET only\n",
             );
         }
-        Route::WebSocket => match tungstenite::accept(stream) {
+        Route::WebSocket => match tungstenite::accept_with_config(stream, Some(ws_config())) {
             Ok(ws) => {
                 bump(&c.websockets);
                 stream_frames(ws, shared);
@@ -474,6 +483,14 @@ fn serve_connection(mut stream: TcpStream, shared: &Shared) {
             Err(_) => bump(&c.garbage),
         },
     }
+}
+
+/// The page sends nothing: a client's message or frame over 4 KiB is refused
+/// (instead of tungstenite's 64 MiB default) before it is buffered.
+fn ws_config() -> tungstenite::protocol::WebSocketConfig {
+    tungstenite::protocol::WebSocketConfig::default()
+        .max_message_size(Some(4096))
+        .max_frame_size(Some(4096))
 }
 
 /// Frames per WebSocket message at most (a late page gets the history in chunks).
@@ -534,8 +551,9 @@ fn stream_frames(mut ws: WebSocket<TcpStream>, shared: &Shared) {
             Ok(_) => {} // ping / pong
             Err(tungstenite::Error::Io(e))
                 if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(tungstenite::Error::ConnectionClosed)
-            | Err(tungstenite::Error::AlreadyClosed) => return,
+            Err(tungstenite::Error::ConnectionClosed) | Err(tungstenite::Error::AlreadyClosed) => {
+                return
+            }
             Err(tungstenite::Error::Io(_)) => return,
             Err(_) => {
                 // Protocol violations, oversized or malformed frames.
@@ -669,7 +687,10 @@ mod tests {
     #[test]
     fn routes_serve_the_page_and_nothing_else() {
         assert!(matches!(route("GET", "/", false), Route::Page(_, _)));
-        assert!(matches!(route("GET", "/view.js?v=1", false), Route::Page(_, _)));
+        assert!(matches!(
+            route("GET", "/view.js?v=1", false),
+            Route::Page(_, _)
+        ));
         assert_eq!(route("GET", "/ws", true), Route::WebSocket);
         assert_eq!(route("GET", "/ws", false), Route::NotFound);
         assert_eq!(route("GET", "/../etc/passwd", false), Route::NotFound);

@@ -8,7 +8,7 @@
   const S = {
     scene: null, frames: [], finished: false, connected: false,
     cursor: -1, playT: 0, playing: true, speed: 1, lastWall: null,
-    az: -2.2, el: 0.45, dist: 5.2, target: [0, 0, 0.7],
+    az: -2.2, el: 0.42, dist: 4.3, target: [0, 0, 0.75],
     drawn: { count: 0, trail: 0, errorPoints: 0, errorWindow: [0, 0], phaseLines: 0, frame: null },
     received: 0, messages: 0,
   };
@@ -216,7 +216,7 @@
     while (i0 > 0 && S.frames[i0 - 1].t >= t0) i0--;
     let m = 5;
     for (let i = i0; i <= idx; i++) { const e = S.frames[i].e; if (e) for (const v of e) if (v !== null) m = Math.max(m, Math.abs(100 * v)); }
-    m = Math.ceil(m / 5) * 5;
+    m = Math.ceil(m / 10) * 10;
     const X = (t) => padL + ((t - t0) / WINDOW_S) * (w - padL - padR);
     const Y = (v) => padT + (1 - (v + m) / (2 * m)) * (h - padT - padB);
     g.strokeStyle = "#2c3540"; g.lineWidth = dpr;
