@@ -7,6 +7,8 @@ through chromium-driver (.ci/run installs both; nothing is downloaded).
   HTTP client, a WebSocket client that sends data and one that breaks the protocol, 100
   connections at once, 404 and 405; then truth.csv bit-identical to a run without a viewer,
   zero lockstep misses, and every bad client dropped and counted (exit line and events.log).
+- the tick's system calls: `fly --speed max` under strace with and without `--view`; the
+  control thread makes the same calls per tick (the viewer's work is in its own threads).
 - replay: `autopilot view LOGDIR`; the page's error series equals tools/plot_flight.py's
   (same join, e = set-point - truth) at every frame; seek, pause and speed work.
 
@@ -18,6 +20,7 @@ target/release/autopilot), CHROMIUM (default /usr/bin/chromium), CHROMEDRIVER (d
 from __future__ import annotations
 
 import base64
+import collections
 import os
 import re
 import shutil
@@ -352,3 +355,55 @@ def test_replay_error_plot_matches_plot_flight(tmp_path):
             proc.terminate()
             proc.wait(timeout=10)
     assert "VIEW" in err.read_text()
+
+
+def main_thread_calls(trace_dir: Path) -> collections.Counter:
+    """System calls of the autopilot's main (control) thread, by name; recvfrom split into
+    the receives that got data and the EAGAIN retries of the busy poll (their count depends on
+    how fast the simulator answers, not on this thread's work)."""
+    for f in trace_dir.glob("tr.*"):
+        with open(f) as fh:
+            first = fh.readline()
+        if first.startswith(f'execve("{BIN}"'):
+            c = collections.Counter()
+            for line in open(f):
+                name = line.split("(", 1)[0]
+                if name == "recvfrom":
+                    name = "recvfrom EAGAIN" if "EAGAIN" in line else "recvfrom"
+                c[name] += 1
+            return c
+    raise AssertionError(f"no trace of {BIN}'s main thread in {trace_dir}")
+
+
+@pytest.mark.wall_limit(180)
+def test_the_control_tick_makes_no_system_call_for_the_viewer(tmp_path):
+    strace = shutil.which("strace")
+    if strace is None:
+        pytest.fail("strace missing: apt-get install strace (.ci/run does)")
+    mission = REPO / "mission" / "missions" / "table6-setpoint.toml"
+    calls = {}
+    for name, extra in (("plain", []), ("view", ["--view", "127.0.0.1:0"])):
+        d = tmp_path / name
+        d.mkdir()
+        r = subprocess.run(
+            [strace, "-ff", "-o", str(d / "tr"), str(BIN), "fly", str(mission), "--speed", "max",
+             "--log-root", str(d / "logs"), *extra],
+            capture_output=True, timeout=150,
+        )
+        assert r.returncode == 0, r.stderr.decode()[-2000:]
+        calls[name] = main_thread_calls(d)
+        ticks = sum(1 for _ in open(only_dir(d / "logs") / "autopilot.csv")) - 1
+    plain, view = calls["plain"], calls["view"]
+    # Per tick: one receive of the batch (its LOCAL_POSITION_NED rides in the same read; the
+    # last batch ends the flight and has no row), one send, the CPU-time clock reads; the
+    # same with and without the viewer.
+    assert plain["recvfrom"] == view["recvfrom"] == ticks + 1, (plain, view, ticks)
+    for per_tick in ("sendto", "clock_gettime"):
+        assert plain[per_tick] == view[per_tick], (per_tick, plain, view)
+    # Everything else (start-up: the listener, the viewer's threads; exit: the VIEW lines in
+    # stderr and events.log) is a few dozen calls in all, not per tick.
+    per_run = {k for k in plain.keys() | view.keys() if k not in ("recvfrom", "recvfrom EAGAIN", "sendto", "clock_gettime")}
+    extra = sum(view[k] for k in per_run) - sum(plain[k] for k in per_run)
+    assert 0 <= extra < 100, (extra, plain, view)
+    assert extra < ticks / 100
+    print(f"\ntick syscalls over {ticks} ticks: plain {dict(plain.most_common(4))}, view {dict(view.most_common(4))}; {extra} more outside the ticks")
