@@ -279,8 +279,10 @@ pub fn run(
                         }
                     }
                     Ok(HilMsg::Other(_)) => {
-                        if let (Some(v), Some(p)) = (setup.view, hil::decode_truth_position(&msg)) {
-                            v.on_precise_position(&p);
+                        if let Some(v) = setup.view {
+                            if let Some(p) = hil::decode_truth_position(&msg) {
+                                v.on_precise_position(&p);
+                            }
                         }
                     }
                     Ok(_) => {}
