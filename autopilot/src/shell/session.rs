@@ -15,7 +15,7 @@ use crate::config::Config;
 use crate::control::VehicleState;
 use crate::flight::{phase_code, Flight, FlyOutput, Recorder};
 use crate::modes::FlightMode;
-use crate::params::{ExtraParams, ParamTable};
+use crate::params::ParamTable;
 use crate::pilot::{Pilot, PilotOutput};
 use mission::{MissionFile, Phase};
 use qball::Vec3;
@@ -198,10 +198,9 @@ impl Session<'_> {
             }
         };
         if self.speed == Speed::Max {
-            // Lockstep as fast as possible: never sleep between steps (see
-            // simlink::Link::set_busy_poll); 200 µs of spinning (a step's round
-            // trip is ~10-20 µs), then block, so a busy machine is not made worse.
-            link.set_busy_poll(Some(Duration::from_micros(200)))?;
+            // Lockstep as fast as possible: spin, yield, then block (see
+            // simlink::transport::wait), so a busy machine is not made worse.
+            link.set_busy_poll(Some(simlink::transport::LOCKSTEP_SPIN))?;
         }
         let system_id = 1u8.saturating_add(self.instance.min(254) as u8);
         link.set_ids(system_id, 1);
@@ -311,7 +310,7 @@ impl Session<'_> {
         });
         // Parameters: the configuration, then the saved file if there is one.
         let param_file = self.param_file();
-        let mut params = ParamTable::new(self.cfg.clone(), ExtraParams::default());
+        let mut params = ParamTable::new(self.cfg.clone(), self.cfg.profile.extra_defaults());
         if param_file.exists() {
             match params.load(&param_file) {
                 Ok(n) => eprintln!("autopilot: {n} parameters from {}", param_file.display()),

@@ -20,6 +20,7 @@ pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
 pub mod param_proto;
+pub mod plans;
 pub mod telemetry;
 pub mod tlog;
 
@@ -81,6 +82,8 @@ pub struct Gcs {
     origin: simlink::frames::GeoOrigin,
     params: ParamProtocol,
     missions: mission_proto::MissionProtocol,
+    /// FENCE and RALLY stores (px4-sitl; `plans`).
+    plans: plans::Plans,
     schedules: HashMap<PeerId, Schedule>,
     /// MAV_RATE_MULT: new peers' schedules start from the defaults times this.
     rate_mult: f64,
@@ -89,6 +92,8 @@ pub struct Gcs {
     incoming: Vec<Incoming>,
     acks: commands::AckCache,
     next_heartbeat_us: u64,
+    /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
+    next_orbit_status_us: u64,
     events: Option<std::io::BufWriter<std::fs::File>>,
     tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
@@ -125,6 +130,7 @@ impl Gcs {
             origin: setup.origin,
             params: ParamProtocol::new(ids),
             missions: mission_proto::MissionProtocol::new(ids, MISSION_CAPACITY),
+            plans: plans::Plans::new(ids),
             schedules: HashMap::new(),
             rate_mult: setup.rate_mult,
             text_ids: TextIds::new(0xc000, 0xffff),
@@ -132,6 +138,7 @@ impl Gcs {
             incoming: Vec::new(),
             acks: commands::AckCache::default(),
             next_heartbeat_us: 0,
+            next_orbit_status_us: 0,
             events,
             tlog,
             param_file: setup.param_file.clone(),
@@ -176,6 +183,8 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -193,6 +202,8 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -209,6 +220,7 @@ impl Gcs {
         self.schedule(peer);
         self.dispatch(&m, v);
         self.params.poll(v.params, &mut self.replies);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -389,6 +401,25 @@ impl Gcs {
     }
 
     fn mission_message(&mut self, m: &Incoming, msg: &MavMessage, v: &mut Vehicle) {
+        // px4-sitl: FENCE and RALLY have their own stores (`plans`); a
+        // CLEAR_ALL of every type empties them too (the mission store answers).
+        if v.commander.config().profile == crate::profile::Profile::Px4Sitl {
+            match plans::plan_type(msg) {
+                Some(
+                    k @ (MavMissionType::MAV_MISSION_TYPE_FENCE
+                    | MavMissionType::MAV_MISSION_TYPE_RALLY),
+                ) => {
+                    self.plan_message(m, msg, k, v);
+                    return;
+                }
+                Some(MavMissionType::MAV_MISSION_TYPE_ALL)
+                    if matches!(msg, MavMessage::MISSION_CLEAR_ALL(_)) =>
+                {
+                    self.plan_message(m, msg, MavMissionType::MAV_MISSION_TYPE_ALL, v);
+                }
+                _ => {}
+            }
+        }
         let now = self.wall_ms();
         let frames = mission_frames::FrameRef {
             origin: self.origin,
@@ -398,6 +429,7 @@ impl Gcs {
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
+        let zones = v.commander.geofence_zones().clone();
         let mut converted: Option<crate::commander::MissionPlan> = None;
         let mut validate =
             |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
@@ -424,6 +456,15 @@ impl Gcs {
                         format!("item {item}: outside the geofence: {why}"),
                     )
                 })?;
+                zones
+                    .check_sequence(home, &c.sequence)
+                    .map_err(|(leg, why)| {
+                        let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                        (
+                            MavMissionResult::MAV_MISSION_DENIED,
+                            format!("item {item}: outside the uploaded geofence: {why}"),
+                        )
+                    })?;
                 converted = Some(crate::commander::MissionPlan {
                     sequence: c.sequence,
                     leg_items: c.leg_items,
@@ -439,6 +480,7 @@ impl Gcs {
             &mut validate,
             &mut self.replies,
         );
+        self.log_plan_refusals(v.t_us);
         use mission_proto::MissionEvent;
         match event {
             Some(MissionEvent::Uploaded { .. }) => {
@@ -578,6 +620,7 @@ impl Gcs {
             crashed: v.commander.crashed(),
             rx_bad: self.links.counters().rx_bad,
             rx_unsigned: self.links.counters().rx_unsigned,
+            orbit: v.commander.orbit().copied(),
         };
         telemetry::build(id, &snap, self.ids.system)
     }
@@ -644,6 +687,15 @@ impl Gcs {
                 peer: ALL_PEERS,
                 msg: telemetry::heartbeat(snap),
             });
+        }
+        if snap.orbit.is_some() && snap.t_us >= self.next_orbit_status_us {
+            self.next_orbit_status_us = snap.t_us + 500_000;
+            if let Some(msg) = telemetry::orbit_status(snap) {
+                self.replies.push(Reply {
+                    peer: ALL_PEERS,
+                    msg,
+                });
+            }
         }
         // Telemetry per peer: a message due on several peers is built once.
         let mut due: Vec<(PeerId, u32)> = Vec::new();
