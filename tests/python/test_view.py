@@ -358,9 +358,10 @@ def test_replay_error_plot_matches_plot_flight(tmp_path):
 
 
 def main_thread_calls(trace_dir: Path) -> collections.Counter:
-    """System calls of the autopilot's main (control) thread, by name; recvfrom split into
-    the receives that got data and the EAGAIN retries of the busy poll (their count depends on
-    how fast the simulator answers, not on this thread's work)."""
+    """System calls of the autopilot's main (control) thread, by name. The lockstep read's
+    waiting (simlink Link::read_some: EAGAIN retries of the busy poll, sched_yield, and the
+    FIONBIO switches around a blocking read) is counted apart as "wait": how much of it there
+    is depends on how fast the simulator answers, not on this thread's work."""
     for f in trace_dir.glob("tr.*"):
         with open(f) as fh:
             first = fh.readline()
@@ -368,8 +369,10 @@ def main_thread_calls(trace_dir: Path) -> collections.Counter:
             c = collections.Counter()
             for line in open(f):
                 name = line.split("(", 1)[0]
-                if name == "recvfrom":
-                    name = "recvfrom EAGAIN" if "EAGAIN" in line else "recvfrom"
+                if (name == "recvfrom" and "EAGAIN" in line) or name == "sched_yield" or (
+                    name == "ioctl" and "FIONBIO" in line
+                ):
+                    name = "wait"
                 c[name] += 1
             return c
     raise AssertionError(f"no trace of {BIN}'s main thread in {trace_dir}")
@@ -402,7 +405,7 @@ def test_the_control_tick_makes_no_system_call_for_the_viewer(tmp_path):
         assert plain[per_tick] == view[per_tick], (per_tick, plain, view)
     # Everything else (start-up: the listener, the viewer's threads; exit: the VIEW lines in
     # stderr and events.log) is a few dozen calls in all, not per tick.
-    per_run = {k for k in plain.keys() | view.keys() if k not in ("recvfrom", "recvfrom EAGAIN", "sendto", "clock_gettime")}
+    per_run = {k for k in plain.keys() | view.keys() if k not in ("recvfrom", "wait", "sendto", "clock_gettime")}
     extra = sum(view[k] for k in per_run) - sum(plain[k] for k in per_run)
     assert 0 <= extra < 100, (extra, plain, view)
     assert extra < ticks / 100
