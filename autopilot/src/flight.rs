@@ -35,14 +35,21 @@ pub enum FlightError {
 #[derive(Debug, Clone, Copy)]
 pub struct LandDetector {
     ground_z_m: f64,
+    height_m: f64,
     since_us: Option<u64>,
 }
 
 impl LandDetector {
     /// A detector for a floor at world height `ground_z_m`.
     pub fn new(ground_z_m: f64) -> Self {
+        Self::with_height(ground_z_m, Self::HEIGHT_M)
+    }
+
+    /// A detector that needs the vehicle within `height_m` of the floor.
+    pub fn with_height(ground_z_m: f64, height_m: f64) -> Self {
         Self {
             ground_z_m,
+            height_m,
             since_us: None,
         }
     }
@@ -56,6 +63,12 @@ impl LandDetector {
     /// Choices: far outside the motion capture's 1 mm noise and the fused velocity's
     /// ~1 cm/s, far inside a hover 10 cm up.
     const HEIGHT_M: f64 = 0.03;
+    /// The mission commander's height band, m: 6 mm. Its landing ends on a
+    /// set-point on the floor with motion capture, so the vehicle gets there;
+    /// cutting the motors 2-3 cm up (the 3 cm band) dropped it at 0.5-0.55 m/s
+    /// (measured once the fall was flown to the floor, issue 12), from 6 mm at
+    /// most 0.34 m/s and 0.19-0.22 m/s as flown.
+    pub const MISSION_HEIGHT_M: f64 = 0.006;
     const SPEED_MPS: f64 = 0.25;
     const DWELL_US: u64 = 300_000;
     /// Height above the floor that counts as airborne (integrators enabled), m.
@@ -63,7 +76,7 @@ impl LandDetector {
 
     /// True once the vehicle has been on the floor for the dwell time.
     pub fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
-        if pos.z - self.ground_z_m < Self::HEIGHT_M && vel.z.abs() < Self::SPEED_MPS {
+        if pos.z - self.ground_z_m < self.height_m && vel.z.abs() < Self::SPEED_MPS {
             let since = *self.since_us.get_or_insert(t_us);
             t_us - since >= Self::DWELL_US
         } else {
@@ -109,7 +122,7 @@ impl Flight {
             + 120.0;
         Ok(Self {
             runner,
-            detector: LandDetector::new(0.0),
+            detector: LandDetector::with_height(0.0, LandDetector::MISSION_HEIGHT_M),
             airborne: false,
             last_obs: VehicleObs {
                 pos_m: rest,
@@ -202,6 +215,37 @@ pub struct FlightReport {
     pub crashed: bool,
     pub recovery_ticks: u64,
     pub phases: Vec<PhaseReport>,
+    /// Figures of the whole flight beyond the per-phase tracking errors.
+    pub whole_flight: WholeFlight,
+}
+
+/// Height above the floor (true CoM, m) that counts as lifted off for
+/// [`WholeFlight::min_clearance_m`]: 2 cm, twice the floor model's resolution
+/// of nothing (it is exact) and far above the motion capture's 1 mm noise.
+pub const LIFTED_OFF_M: f64 = 0.02;
+
+/// Whole-flight figures from ground truth (issue 12): the take-off, the
+/// steps and the landing, which the per-phase RMS errors do not show.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct WholeFlight {
+    /// Take-off phase: largest horizontal distance of the true position from
+    /// where the vehicle stood, m.
+    pub takeoff_drift_m: f64,
+    /// Take-off phase: largest true height above the hover set-point, m (≥ 0).
+    pub takeoff_overshoot_m: f64,
+    /// Take-off phase: largest true tilt (angle of body z from world z), deg.
+    pub takeoff_peak_tilt_deg: f64,
+    /// Transfer and track phases, while the height set-point holds (steps,
+    /// hovers, level circles): largest true height below it, m (≥ 0).
+    pub step_height_dip_m: f64,
+    /// Largest true tilt over the whole flight, deg.
+    pub peak_tilt_deg: f64,
+    /// Smallest true height from the end of the take-off phase to the start
+    /// of the landing phase, m (None if the flight had no such ticks).
+    pub min_clearance_m: Option<f64>,
+    /// Times the vehicle came back to the floor (true height ≤ 1 mm) after
+    /// lift-off (first above [`LIFTED_OFF_M`]) and before the landing phase.
+    pub floor_contacts: u32,
 }
 
 /// Accumulates per-phase errors e = set-point − truth.
@@ -210,11 +254,32 @@ pub struct Recorder {
     phases: Vec<(Phase, u64, ErrorStats)>,
     last_us: u64,
     touchdown_m: Option<Vec3>,
+    start_m: Option<Vec3>,
+    takeoff_drift_m: f64,
+    takeoff_top_m: f64,
+    takeoff_hover_z_m: f64,
+    takeoff_tilt_rad: f64,
+    step_dip_m: f64,
+    peak_tilt_rad: f64,
+    lifted: bool,
+    landing_started: bool,
+    min_clearance_m: Option<f64>,
+    on_floor: bool,
+    floor_contacts: u32,
+    last_sp_z_m: Option<f64>,
 }
 
 impl Recorder {
-    /// One tick: the phase and set-point flown from `t_us`, and the true position then.
-    pub fn push(&mut self, t_us: u64, phase: Phase, setpoint_m: &Vec3, truth_m: &Vec3) {
+    /// One tick: the phase and set-point flown from `t_us`, and the true
+    /// position and tilt (rad, body z from world z) then.
+    pub fn push(
+        &mut self,
+        t_us: u64,
+        phase: Phase,
+        setpoint_m: &Vec3,
+        truth_m: &Vec3,
+        truth_tilt_rad: f64,
+    ) {
         if self.phases.last().is_none_or(|(p, _, _)| *p != phase) {
             self.phases.push((phase, t_us, ErrorStats::default()));
         }
@@ -222,6 +287,54 @@ impl Recorder {
             s.push(&(setpoint_m - truth_m));
         }
         self.last_us = t_us;
+        let start = *self.start_m.get_or_insert(*truth_m);
+        let tilt = if truth_tilt_rad.is_finite() {
+            truth_tilt_rad
+        } else {
+            f64::INFINITY
+        };
+        self.peak_tilt_rad = self.peak_tilt_rad.max(tilt);
+        let holds_height = self
+            .last_sp_z_m
+            .is_some_and(|z| (z - setpoint_m.z).abs() < 1e-9);
+        self.last_sp_z_m = Some(setpoint_m.z);
+        match phase {
+            Phase::Takeoff => {
+                self.takeoff_drift_m = self.takeoff_drift_m.max((truth_m.xy() - start.xy()).norm());
+                self.takeoff_top_m = self.takeoff_top_m.max(truth_m.z);
+                self.takeoff_hover_z_m = self.takeoff_hover_z_m.max(setpoint_m.z);
+                self.takeoff_tilt_rad = self.takeoff_tilt_rad.max(tilt);
+            }
+            Phase::Transfer | Phase::Track if holds_height => {
+                self.step_dip_m = self.step_dip_m.max(setpoint_m.z - truth_m.z);
+            }
+            Phase::Land | Phase::Done => self.landing_started = true,
+            _ => {}
+        }
+        if truth_m.z > LIFTED_OFF_M {
+            self.lifted = true;
+            self.on_floor = false;
+        } else if self.lifted && !self.landing_started && truth_m.z <= 1e-3 && !self.on_floor {
+            self.on_floor = true;
+            self.floor_contacts += 1;
+        }
+        if matches!(phase, Phase::Transfer | Phase::Track) {
+            let c = self.min_clearance_m.get_or_insert(truth_m.z);
+            *c = c.min(truth_m.z);
+        }
+    }
+
+    /// The whole-flight figures so far.
+    pub fn whole_flight(&self) -> WholeFlight {
+        WholeFlight {
+            takeoff_drift_m: self.takeoff_drift_m,
+            takeoff_overshoot_m: (self.takeoff_top_m - self.takeoff_hover_z_m).max(0.0),
+            takeoff_peak_tilt_deg: self.takeoff_tilt_rad.to_degrees(),
+            step_height_dip_m: self.step_dip_m.max(0.0),
+            peak_tilt_deg: self.peak_tilt_rad.to_degrees(),
+            min_clearance_m: self.min_clearance_m,
+            floor_contacts: self.floor_contacts,
+        }
     }
 
     /// Where the vehicle was when its motors went off.
@@ -278,8 +391,14 @@ impl Recorder {
             touchdown_speed_mps,
             recovery_ticks,
             phases,
+            whole_flight: self.whole_flight(),
         }
     }
+}
+
+/// The tilt of a body → world rotation: the angle between body z and world z, rad.
+pub fn tilt_rad(rot: &Mat3) -> f64 {
+    rot[(2, 2)].clamp(-1.0, 1.0).acos()
 }
 
 /// The report with the shell's wall-clock figures.
@@ -330,6 +449,18 @@ impl FlyOutput {
                 p.mean_error_m[2]
             ));
         }
+        let w = &r.whole_flight;
+        s.push_str(&format!(
+            "take-off: drift {:.4} m, overshoot {:.4} m, peak tilt {:.2} deg; step height dip {:.4} m; \
+             peak tilt {:.2} deg; min height {:.3} m, floor contacts in flight {}\n",
+            w.takeoff_drift_m,
+            w.takeoff_overshoot_m,
+            w.takeoff_peak_tilt_deg,
+            w.step_height_dip_m,
+            w.peak_tilt_deg,
+            w.min_clearance_m.unwrap_or(f64::NAN),
+            w.floor_contacts,
+        ));
         s.push_str(&format!(
             "landing error {:.4} m (touchdown {:.3} m/s), flight {:.1} s simulated in {:.3} s wall: {:.0}x real time\n",
             r.landing_error_m,

@@ -46,7 +46,17 @@ pub struct Pilot {
     hover_trim_mps2: f64,
     /// The blind descent flew the last tick.
     blind_active: bool,
+    /// The shell reported the vehicle on the floor for the coming tick.
+    ground_hold: bool,
+    /// Estimated height of the floor under the vehicle, m: the estimate while
+    /// held on the floor with no climb asked.
+    floor_z_m: Option<f64>,
 }
+
+/// Height above the floor (estimated, m) from which a vehicle asked to climb
+/// counts as lifted off and its loops run: 5 mm, five times the motion
+/// capture's 1 mm noise (Table 3) and ~0.1 s into a take-off climb.
+pub const LIFT_OFF_M: f64 = 0.005;
 
 impl Pilot {
     pub fn new(cfg: &AutopilotConfig) -> Self {
@@ -60,6 +70,8 @@ impl Pilot {
             blind_trim_mps2: 0.0,
             hover_trim_mps2: 0.0,
             blind_active: false,
+            ground_hold: false,
+            floor_z_m: None,
         }
     }
 
@@ -102,9 +114,42 @@ impl Pilot {
         self.estimator.healthy(time_us)
     }
 
-    /// Clears the controller's integrators (while on the floor, where no loop can act).
+    /// The shell says the vehicle is on the floor for the coming tick (its land
+    /// detector has not seen it airborne): [`Pilot::control`] then holds the
+    /// controller's integrators at zero until lift-off (see `hold_on_floor`).
     pub fn reset_controller(&mut self) {
-        self.controller.reset();
+        self.ground_hold = true;
+    }
+
+    /// Ground contact, shared by every route (Appendix B take-off, AUTO.TAKEOFF,
+    /// mission NAV_TAKEOFF, OFFBOARD from the ground): while the floor holds the
+    /// vehicle no loop can act, and its integrators would only wind up (PX4
+    /// freezes them while its land detector says "ground contact"). They are
+    /// held at zero while no climb is asked (set-point not above the vehicle)
+    /// or the vehicle is still within [`LIFT_OFF_M`] of the floor; from lift-off
+    /// on they run, although the shell's detector may call the vehicle grounded
+    /// for a few centimetres more (its airborne height is 5 cm).
+    ///
+    /// Issue 12: resetting until 5 cm let the vehicle fly its first ~0.7 s with
+    /// every integrator zeroed each tick and LARS's tilt slew restarted from the
+    /// measured tilt, so the commanded tilt followed whatever tilt the CoM
+    /// offset's torque produced: 0.27-0.42 m of slide and 15-19° at take-off.
+    fn hold_on_floor(&mut self, sp: &FlatOutput, armed: bool, estimate: Option<&VehicleState>) {
+        let Some(est) = estimate else {
+            self.controller.reset();
+            return;
+        };
+        let climb = armed && sp.pos_m.z > est.pos_m.z;
+        let floor = match self.floor_z_m {
+            Some(z) if climb => z,
+            _ => {
+                self.floor_z_m = Some(est.pos_m.z);
+                est.pos_m.z
+            }
+        };
+        if !(climb && est.pos_m.z - floor > LIFT_OFF_M) {
+            self.controller.reset();
+        }
     }
 
     /// Forgets the estimate and the controller state.
@@ -180,6 +225,11 @@ impl Pilot {
         dt_s: f64,
     ) -> PilotOutput {
         let estimate = self.estimator.state(time_us);
+        if std::mem::take(&mut self.ground_hold) {
+            self.hold_on_floor(sp, armed, estimate.as_ref());
+        } else {
+            self.floor_z_m = None;
+        }
         let mut output = None;
         let mut recovery = false;
         let rotor_cmd_n = match (armed, estimate) {

@@ -205,7 +205,7 @@ pos_m = [0.0, 0.0, 1.0]
         assert_eq!(f.plan.land.step_m, 0.1);
         assert_eq!(f.plan.land.step_interval_s, 1.0);
         assert_eq!(f.plan.land.final_height_m, 0.0);
-        assert_eq!(f.plan.land.motors_off_height_m, 0.02);
+        assert_eq!(f.plan.land.motors_off_height_m, 0.004);
         // Integers are accepted for floats.
         let g = MissionFile::from_toml_str(&MINIMAL.replace("20.0", "20")).expect("valid");
         assert_eq!(g.plan.track.duration_s, 20.0);

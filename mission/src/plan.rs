@@ -160,7 +160,9 @@ pub struct LandSpec {
     /// Last height set-point, m (world z). Default 0 (the floor).
     pub final_height_m: f64,
     /// With the set-point at `final_height_m`, motors go off once z is below
-    /// this, m. Default 0.02 (on the floor, allowing for estimate noise).
+    /// this, m. Default 0.004: a free fall from 4 mm ends at 0.28 m/s, within
+    /// the 0.3 m/s touchdown bound (issue 12; 0.02 ended at 0.5-0.55 m/s), and
+    /// 4 motion-capture noise widths (1 mm) above the floor.
     pub motors_off_height_m: f64,
 }
 
@@ -171,7 +173,7 @@ impl Default for LandSpec {
             step_m: 0.1,
             step_interval_s: 1.0,
             final_height_m: 0.0,
-            motors_off_height_m: 0.02,
+            motors_off_height_m: 0.004,
         }
     }
 }

@@ -136,10 +136,10 @@ pub fn peak_rss_kb(pid: &str) -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// Ground truth read back from `truth.csv`: (time_us, position, velocity, on_ground)
-/// in time order.
+/// Ground truth read back from `truth.csv`: (time_us, position, velocity,
+/// on_ground, tilt in rad) in time order.
 pub struct Truth {
-    rows: Vec<(u64, Vec3, Vec3, bool)>,
+    rows: Vec<(u64, Vec3, Vec3, bool, f64)>,
 }
 
 impl Truth {
@@ -160,6 +160,10 @@ impl Truth {
             "vy_mps",
             "vz_mps",
             "on_ground",
+            "qw",
+            "qx",
+            "qy",
+            "qz",
         ];
         debug_assert!(needed
             .iter()
@@ -191,6 +195,7 @@ impl Truth {
                 Vec3::new(v[0], v[1], v[2]),
                 Vec3::new(v[3], v[4], v[5]),
                 v[6] > 0.5,
+                tilt_of_quaternion(v[7], v[8], v[9], v[10]),
             ));
         }
         rows.sort_by_key(|r| r.0);
@@ -205,6 +210,14 @@ impl Truth {
             .map(|i| self.rows[i].1)
     }
 
+    /// The true position and tilt (rad) at `time_us`, if a row has that time.
+    pub fn pos_tilt_at(&self, time_us: u64) -> Option<(Vec3, f64)> {
+        self.rows
+            .binary_search_by_key(&time_us, |r| r.0)
+            .ok()
+            .map(|i| (self.rows[i].1, self.rows[i].4))
+    }
+
     /// Speed just before the last time the vehicle touched the floor.
     pub fn last_touchdown_speed_mps(&self) -> Option<f64> {
         self.rows
@@ -212,4 +225,14 @@ impl Truth {
             .rfind(|w| !w[0].3 && w[1].3)
             .map(|w| w[0].2.norm())
     }
+}
+
+/// Tilt (rad) of the body → world quaternion (w, x, y, z): the angle between
+/// body z and world z, from R33 = 1 − 2(x² + y²) over the normalised quaternion.
+fn tilt_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> f64 {
+    let n2 = w * w + x * x + y * y + z * z;
+    if !(n2 > 0.0) {
+        return f64::NAN;
+    }
+    (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0).acos()
 }

@@ -59,6 +59,8 @@ struct MissionDriver {
     flight: Flight,
     records: Vec<(u64, Phase, Vec3)>,
     motors_off_us: Option<u64>,
+    /// When the mission said done (motors off for good).
+    done_us: Option<u64>,
     completed: bool,
     /// The simulator's pid and its peak RSS seen so far (kB), sampled once per
     /// 500 ticks (VmHWM only grows, so sampling loses nothing but the last second).
@@ -76,6 +78,16 @@ impl Driver for MissionDriver {
         } else if !c.motors_on && c.phase != Phase::Takeoff {
             self.motors_off_us.get_or_insert(t_us);
         }
+        // After the mission ends the motors stay off a while longer, so the
+        // vehicle comes to rest on the floor and truth.csv records the real
+        // touchdown (as `sim::fly` does in one process).
+        if c.done {
+            self.done_us.get_or_insert(t_us);
+        }
+        let resting = c.done
+            && self
+                .done_us
+                .is_some_and(|t0| t_us < t0 + crate::sim::fly::REST_AFTER_MOTORS_OFF_US);
         let timed_out = t_us as f64 * 1e-6 > self.flight.time_limit_s;
         DriverCommand {
             setpoint: c.setpoint,
@@ -87,7 +99,7 @@ impl Driver for MissionDriver {
                 Phase::Land | Phase::Done => FlightMode::Land,
                 _ => FlightMode::Mission,
             },
-            done: c.done || timed_out,
+            done: (c.done && !resting) || timed_out,
             descend_blind: false,
         }
     }
@@ -443,6 +455,7 @@ impl Session<'_> {
             flight,
             records: Vec::new(),
             motors_off_us: None,
+            done_us: None,
             completed: false,
             sitl_pid,
             sitl_peak_kb: None,
@@ -473,8 +486,8 @@ impl Session<'_> {
         let truth = Truth::read(&r.log_dir.join("truth.csv"))?;
         let mut rec = Recorder::default();
         for (t, phase, sp) in &driver.records {
-            if let Some(p) = truth.pos_at(*t) {
-                rec.push(*t, *phase, sp, &p);
+            if let Some((p, tilt)) = truth.pos_tilt_at(*t) {
+                rec.push(*t, *phase, sp, &p, tilt);
             }
         }
         if let Some(p) = driver.motors_off_us.and_then(|t| truth.pos_at(t)) {

@@ -2,10 +2,15 @@
 
 use super::closed_loop::{ClosedLoop, SetupError, Tick};
 use crate::config::Config;
-use crate::flight::{Flight, FlightError, FlightReport, Recorder};
+use crate::flight::{tilt_rad, Flight, FlightError, FlightReport, Recorder};
 use mission::MissionFile;
 use qball::Vec3;
 use sitl::RigidBodyState;
+
+/// Longest time the plant keeps stepping with the motors off after the
+/// mission ends, µs: a fall from 2 cm (the default motors-off height) takes
+/// 64 ms, from 50 cm 0.32 s; 1 s covers every shipped landing.
+pub const REST_AFTER_MOTORS_OFF_US: u64 = 1_000_000;
 
 /// Why a flight could not be flown.
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +48,14 @@ pub fn fly(
         if cmd.done {
             completed = true;
             rec.touchdown(sim.plant().state().pos_m);
+            // The mission may end with the motors off just above the floor
+            // (motors_off_height_m): keep stepping, motors off, until the
+            // vehicle rests, so the touchdown speed is that of the real contact.
+            let until_us = t_us + REST_AFTER_MOTORS_OFF_US;
+            while !sim.plant().on_ground() && sim.time_us() < until_us {
+                let tick = sim.tick(&cmd.setpoint, false);
+                on_tick(&tick);
+            }
             break;
         }
         if !cmd.motors_on {
@@ -53,7 +66,13 @@ pub fn fly(
         }
         let tick = sim.tick(&cmd.setpoint, cmd.motors_on);
         on_tick(&tick);
-        rec.push(t_us, cmd.phase, &cmd.setpoint.pos_m, &tick.truth.pos_m);
+        rec.push(
+            t_us,
+            cmd.phase,
+            &cmd.setpoint.pos_m,
+            &tick.truth.pos_m,
+            tilt_rad(&tick.truth.rot),
+        );
     }
     Ok(rec.report(
         &file.name,
