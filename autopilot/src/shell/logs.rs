@@ -231,7 +231,7 @@ impl Truth {
 /// body z and world z, from R33 = 1 − 2(x² + y²) over the normalised quaternion.
 fn tilt_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> f64 {
     let n2 = w * w + x * x + y * y + z * z;
-    if !(n2 > 0.0) {
+    if n2.is_nan() || n2 <= 0.0 {
         return f64::NAN;
     }
     (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0).acos()
