@@ -51,7 +51,17 @@ pub struct Pilot {
     /// Estimated height of the floor under the vehicle, m: the estimate while
     /// held on the floor with no climb asked.
     floor_z_m: Option<f64>,
+    /// Latest accelerometer sample (body specific force), m/s².
+    last_accel_mps2: Option<Vec3>,
+    /// After lift-off: ticks averaged and the sum of the unexplained
+    /// horizontal world acceleration (see `measure_trim`).
+    trim_ticks: u32,
+    trim_sum_mps2: [f64; 2],
 }
+
+/// Ticks after lift-off over which the horizontal trim is measured: 25 ticks
+/// (50 ms at 500 Hz), averaging the accelerometer's noise (Table 3) down by 5.
+pub const TRIM_TICKS: u32 = 10;
 
 /// Height above the floor (estimated, m) from which a vehicle asked to climb
 /// counts as lifted off and its loops run: 5 mm, five times the motion
@@ -72,6 +82,9 @@ impl Pilot {
             blind_active: false,
             ground_hold: false,
             floor_z_m: None,
+            last_accel_mps2: None,
+            trim_ticks: TRIM_TICKS,
+            trim_sum_mps2: [0.0; 2],
         }
     }
 
@@ -97,6 +110,7 @@ impl Pilot {
     /// An IMU sample (paper body frame).
     pub fn on_imu(&mut self, time_us: u64, gyro_radps: Vec3, accel_mps2: Vec3) {
         self.estimator.on_imu(time_us, gyro_radps, accel_mps2);
+        self.last_accel_mps2 = Some(accel_mps2);
     }
 
     /// A motion-capture sample (paper world frame).
@@ -148,7 +162,35 @@ impl Pilot {
             }
         };
         if !(climb && est.pos_m.z - floor > LIFT_OFF_M) {
-            self.controller.reset();
+            self.controller.hold_on_floor();
+            self.trim_ticks = 0;
+            self.trim_sum_mps2 = [0.0; 2];
+        }
+    }
+
+    /// The first [`TRIM_TICKS`] ticks after lift-off: averages the horizontal
+    /// world acceleration the rotors give that the thrust axis does not (the
+    /// body-horizontal part of the accelerometer's specific force, rotated to
+    /// the world), and then starts the horizontal loops' integrators at minus
+    /// it, where they would settle seconds later ([`Controller::preload_horizontal_trim`]).
+    fn measure_trim(&mut self, est: &VehicleState) {
+        if self.trim_ticks >= TRIM_TICKS || std::env::var("NOTRIM").is_ok() {
+            return;
+        }
+        let Some(a) = self.last_accel_mps2 else {
+            return;
+        };
+        let w = est.rot * Vec3::new(a.x, a.y, 0.0);
+        if !(w.x.is_finite() && w.y.is_finite()) {
+            return;
+        }
+        self.trim_sum_mps2[0] += w.x;
+        self.trim_sum_mps2[1] += w.y;
+        self.trim_ticks += 1;
+        if self.trim_ticks == TRIM_TICKS {
+            let n = f64::from(TRIM_TICKS);
+            self.controller
+                .preload_horizontal_trim([-self.trim_sum_mps2[0] / n, -self.trim_sum_mps2[1] / n]);
         }
     }
 
@@ -234,6 +276,7 @@ impl Pilot {
         let mut recovery = false;
         let rotor_cmd_n = match (armed, estimate) {
             (true, Some(state)) => {
+                self.measure_trim(&state);
                 let wrench = match self.controller.update(&state, sp, dt_s) {
                     Ok(out) => {
                         output = Some(out);

@@ -97,6 +97,12 @@ impl Compensator {
         self.x2 = 0.0;
     }
 
+    /// Sets the integrator states: x1 (output units) and x2 (per second).
+    pub fn set_states(&mut self, x1: f64, x2: f64) {
+        self.x1 = x1;
+        self.x2 = x2;
+    }
+
     /// Integrator states (x1, x2).
     pub fn states(&self) -> (f64, f64) {
         (self.x1, self.x2)

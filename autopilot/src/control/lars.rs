@@ -337,10 +337,28 @@ impl Controller for Lars {
         self.last_alloc = Some(*alloc);
     }
 
+    fn preload_horizontal_trim(&mut self, trim_mps2: [f64; 2]) {
+        // In a steady hover x1 carries the trim and x2 = 0 (ẋ1 = x2 at e = 0).
+        for (id, t) in [(LoopId::X, trim_mps2[0]), (LoopId::Y, trim_mps2[1])] {
+            if t.is_finite() {
+                self.loops[id as usize].set_states(t, 0.0);
+            }
+        }
+    }
+
     fn reset(&mut self) {
         self.loops.iter_mut().for_each(Compensator::reset);
         self.last_alloc = None;
         self.xi_cmd = None;
+    }
+
+    fn hold_on_floor(&mut self) {
+        self.reset();
+        // The slew starts from level, not from the measured tilt: restarted
+        // from the measured tilt every tick, the command followed whatever
+        // tilt the CoM offset's torque gave a vehicle that had already left
+        // the floor (issue 12).
+        self.xi_cmd = Some([0.0; 2]);
     }
 }
 

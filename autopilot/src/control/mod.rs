@@ -121,6 +121,18 @@ pub trait Controller: Send {
     fn on_allocation(&mut self, _alloc: &Allocation) {}
     /// Forget all internal state (integrators, filters).
     fn reset(&mut self);
+    /// Held on the (level) floor: forget the integrators as [`Controller::reset`]
+    /// does, but keep the attitude command level rather than restarting it from
+    /// the measured attitude, so a vehicle already light on its feet is pushed
+    /// back to level. Default: [`Controller::reset`].
+    fn hold_on_floor(&mut self) {
+        self.reset();
+    }
+    /// Start the horizontal position loops' integrators at the world
+    /// acceleration `trim_mps2` (x, y; m/s²) they would reach in a hover:
+    /// minus the horizontal acceleration the vehicle feels that it did not
+    /// command (the actual model's tilted rotors). Default: ignored.
+    fn preload_horizontal_trim(&mut self, _trim_mps2: [f64; 2]) {}
     /// Take new gains and limits from `cfg` keeping the internal states, so a
     /// change in flight is bumpless (a ground station tuning a loop).
     fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig);
