@@ -246,6 +246,9 @@ pub struct WholeFlight {
     /// Times the vehicle came back to the floor (true height ≤ 1 mm) after
     /// lift-off (first above [`LIFTED_OFF_M`]) and before the landing phase.
     pub floor_contacts: u32,
+    /// The vehicle left the floor (true height above [`LIFTED_OFF_M`]) at all;
+    /// a flight that never did is not `completed`, even if its mission ran out.
+    pub lifted_off: bool,
 }
 
 /// Accumulates per-phase errors e = set-point − truth.
@@ -334,6 +337,7 @@ impl Recorder {
             peak_tilt_deg: self.peak_tilt_rad.to_degrees(),
             min_clearance_m: self.min_clearance_m,
             floor_contacts: self.floor_contacts,
+            lifted_off: self.lifted,
         }
     }
 
@@ -384,7 +388,7 @@ impl Recorder {
             controller: controller.to_string(),
             seed,
             sim_time_s: end_us as f64 * 1e-6,
-            completed: completed && !crashed,
+            completed: completed && !crashed && self.lifted,
             landing_error_m,
             landing_point_m: landing_point_m.map(|p| p.into()),
             touchdown_m: self.touchdown_m.map(|p| p.into()),
@@ -429,6 +433,8 @@ impl FlyOutput {
             r.seed,
             if r.crashed {
                 "CRASHED (touchdown faster than 1 m/s)"
+            } else if !r.whole_flight.lifted_off {
+                "NEVER LIFTED OFF"
             } else if r.completed {
                 "landed, motors off"
             } else {

@@ -174,7 +174,7 @@ impl Pilot {
     /// the world), and then starts the horizontal loops' integrators at minus
     /// it, where they would settle seconds later ([`Controller::preload_horizontal_trim`]).
     fn measure_trim(&mut self, est: &VehicleState) {
-        if self.trim_ticks >= TRIM_TICKS || std::env::var("NOTRIM").is_ok() {
+        if self.trim_ticks >= TRIM_TICKS {
             return;
         }
         let Some(a) = self.last_accel_mps2 else {
