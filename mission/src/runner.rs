@@ -509,9 +509,9 @@ mod tests {
         };
         let t_land = t0 + 20.0;
         assert_eq!(r.update(t_land, &high).phase, Phase::Land);
-        // Below motors_off_height but the set-point is not yet final: on.
+        // Below motors_off_height (4 mm) but the set-point is not yet final: on.
         let low = VehicleObs {
-            pos_m: Vector3::new(0.0, 0.0, 0.01),
+            pos_m: Vector3::new(0.0, 0.0, 0.002),
             ..high
         };
         let c = r.update(t_land + 2.5, &low);
