@@ -92,8 +92,9 @@ fn same_seed_same_flight_bit_for_bit() {
 /// more): the ξ loops asked for the whole tilt at once and the saturated
 /// rotors let it overshoot past the limit. Asserted: every step is flown
 /// (no crash, no recovery law), the vehicle stays above 0.3 m (it sinks
-/// 13 cm on the worst step, to 0.37 m: the tilt costs lift until the height
-/// loop catches up), holds within 5 cm of the set-point on average and lands.
+/// 17 cm on the worst step at seed 7, to 0.33 m: the tilt costs lift until the
+/// height loop catches up; over seeds 1-50 to 0.29 m, `whole_flight.rs`),
+/// holds within 5 cm of the set-point on average and lands.
 #[test]
 fn lars_flies_position_steps_in_every_direction() {
     let base = shipped_missions()
