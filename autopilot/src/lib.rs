@@ -8,10 +8,13 @@ pub mod commander;
 pub mod config;
 pub mod control;
 pub mod estimator;
+pub mod flavour;
 pub mod flight;
+pub mod mission_files;
 pub mod modes;
 pub mod params;
 pub mod pilot;
+pub mod profile;
 pub mod sim;
 
 /// `println!` that ignores a closed stdout (`autopilot repro | head`) instead of

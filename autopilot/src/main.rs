@@ -38,6 +38,12 @@ enum RefArg {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum ProfileArg {
+    Lab,
+    Px4Sitl,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum CtrlArg {
     Lars,
     Rgtc,
@@ -50,6 +56,84 @@ impl From<CtrlArg> for ControllerKind {
             CtrlArg::Rgtc => ControllerKind::Rgtc,
         }
     }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FlavourArg {
+    Px4,
+    Ardupilot,
+}
+
+impl From<FlavourArg> for autopilot::flavour::Flavour {
+    fn from(f: FlavourArg) -> Self {
+        match f {
+            FlavourArg::Px4 => Self::Px4,
+            FlavourArg::Ardupilot => Self::Ardupilot,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ItemsFormat {
+    Json,
+    QgcWpl,
+    Plan,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FileOut {
+    Toml,
+    Json,
+}
+
+/// A mission path as a TOML mission: TOML itself, or a ground station's
+/// file (by extension) with the Appendix B form.
+fn load_mission(path: &std::path::Path, cfg: &Config) -> Result<mission::MissionFile, String> {
+    match mission::formats::Format::of_path(path) {
+        None => mission::MissionFile::from_path(path).map_err(|e| e.to_string()),
+        Some(format) => {
+            let (fm, name) = read_ground_file(path, format)?;
+            autopilot::mission_files::file_to_mission(&fm, &cfg.gcs.origin, &name)
+                .map_err(|e| format!("{}: {e}", path.display()))
+        }
+    }
+}
+
+fn read_ground_file(
+    path: &std::path::Path,
+    format: mission::formats::Format,
+) -> Result<(mission::formats::FileMission, String), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let fm = format
+        .read(&text)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let name = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("mission")
+        .to_string();
+    Ok((fm, name))
+}
+
+/// MISSION_ITEM_INT rows as JSON (pymavlink's `mission_item_int_send` fields).
+fn items_json(items: &[mission::Item], cfg: &Config, home_z_m: f64) -> Result<String, String> {
+    let frames = shell::gcs::mission_frames::FrameRef {
+        origin: cfg.gcs.origin,
+        home_z_m,
+    };
+    let wire = shell::gcs::mission_frames::upload_items(items, &frames).map_err(|(_, why)| why)?;
+    let rows: Vec<serde_json::Value> = wire
+        .iter()
+        .map(|w| {
+            serde_json::json!({
+                "seq": w.seq, "frame": w.frame as u8, "command": w.command as u16,
+                "current": w.current, "autocontinue": w.autocontinue,
+                "param1": w.param1, "param2": w.param2, "param3": w.param3,
+                "param4": w.param4, "x": w.x, "y": w.y, "z": w.z,
+            })
+        })
+        .collect();
+    serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())
 }
 
 #[derive(Subcommand)]
@@ -92,6 +176,16 @@ enum Cmd {
         /// accept only signed commands (docs/mavlink.md "Signing").
         #[arg(long, value_name = "FILE")]
         signing_key: Option<PathBuf>,
+        /// Present the vehicle as PX4 (default) or ArduPilot's ArduCopter (for
+        /// MAVProxy, Mission Planner): overrides the configuration's gcs.flavour.
+        #[arg(long, value_enum)]
+        flavour: Option<FlavourArg>,
+        /// Defaults to start with: `lab` (the paper's lab, default) or `px4-sitl`
+        /// (PX4 SITL's home, honouring PX4_HOME_LAT/_LON/_ALT, take-off height,
+        /// wide geofence, OFFBOARD entry, orbit; docs/mavlink.md "Profiles").
+        /// Overrides the configuration's `profile`.
+        #[arg(long, value_enum)]
+        profile: Option<ProfileArg>,
     },
     /// Fly a mission file through the two processes (autopilot + sitl, MAVLink, lockstep).
     Fly {
@@ -150,6 +244,10 @@ enum Cmd {
         mission: PathBuf,
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        /// Also fly rounds of N flights at once and report each one's speed
+        /// against the solo median (the link in company).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        parallel: usize,
         #[arg(long, default_value = "logs/bench")]
         log_root: PathBuf,
         #[arg(long)]
@@ -177,9 +275,25 @@ enum Cmd {
     },
     /// A mission file as the MISSION_ITEM_INT list a ground station uploads
     /// (JSON: one object per item, pymavlink's `mission_item_int_send` fields).
+    ///
+    /// `--format qgc-wpl` writes QGC WPL 110 (MAVProxy `wp load`, Mission
+    /// Planner), `--format plan` a QGroundControl `.plan` (docs/mavlink.md
+    /// "Mission files").
     MissionItems {
         /// Mission file (TOML).
         mission: PathBuf,
+        #[arg(long, value_enum, default_value = "json")]
+        format: ItemsFormat,
+    },
+    /// A ground station's mission file (QGC WPL 110 `.waypoints`/`.txt`, or
+    /// QGroundControl `.plan`) checked and converted: to the TOML mission
+    /// (Appendix B form: take-off, track, land), or to the MISSION_ITEM_INT
+    /// list as JSON (any mission the vehicle flies).
+    MissionFile {
+        /// The file (format by extension).
+        file: PathBuf,
+        #[arg(long, value_enum, default_value = "toml")]
+        format: FileOut,
     },
     /// Show the effective configuration.
     Config {
@@ -228,7 +342,18 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             tcp,
             param_file,
             signing_key,
+            flavour,
+            profile,
         } => {
+            let profile = match profile {
+                Some(ProfileArg::Lab) => autopilot::profile::Profile::Lab,
+                Some(ProfileArg::Px4Sitl) => autopilot::profile::Profile::Px4Sitl,
+                None => cfg.profile,
+            };
+            profile.apply(&mut cfg, |k| std::env::var(k).ok())?;
+            if let Some(f) = flavour {
+                cfg.gcs.flavour = f.into();
+            }
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
             } else {
@@ -280,7 +405,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let file = load_mission(&mission, &cfg)?;
             let run = shell::session::Session {
                 cfg: &cfg,
                 config_path: cli.config.as_deref(),
@@ -372,88 +497,26 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         Cmd::BenchLink {
             mission,
             runs,
+            parallel,
             log_root,
             json,
         } => {
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
-            let median = |mut v: Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            let args = shell::bench::BenchArgs {
+                mission,
+                runs,
+                parallel,
+                log_root,
+                config: cli.config.clone(),
             };
-            let session = shell::session::Session {
-                cfg: &cfg,
-                config_path: cli.config.as_deref(),
-                instance: 0,
-                speed: shell::Speed::Max,
-                seed: 1,
-                log_root: &log_root,
-                sim: None,
-                gcs_links: None,
-                gcs_tcp_port: None,
-                param_file: None,
-                signing_key: None,
-            };
-            let mut rtf = Vec::new();
-            let mut peaks = (0u64, 0u64);
-            for _ in 0..runs.max(1) {
-                match session.fly_report(&file).map_err(|e| e.to_string())? {
-                    Ok(run) => {
-                        rtf.push(run.output.real_time_factor);
-                        peaks.0 = peaks.0.max(run.autopilot_peak_kb.unwrap_or(0));
-                        peaks.1 = peaks.1.max(run.sitl_peak_kb.unwrap_or(0));
-                    }
-                    Err(code) => return Ok(code),
-                }
-            }
-            let mut inproc = Vec::new();
-            for _ in 0..runs.max(1) {
-                let t0 = Instant::now();
-                let r = fly::fly(&cfg, &file, 1, |_| {}).map_err(|e| e.to_string())?;
-                inproc.push(r.sim_time_s / t0.elapsed().as_secs_f64().max(1e-9));
-            }
-            // The link busy-polls at --speed max: measure the round trip the same way.
-            let spin = Some(std::time::Duration::from_millis(2));
-            let rtt = |kind: &str, spin| {
-                simlink::transport::measure_round_trip_with(kind, 2000, spin)
-                    .map(|d| d.as_secs_f64())
-                    .unwrap_or(f64::NAN)
-            };
-            let (rtt_unix, rtt_tcp, rtt_blocking) =
-                (rtt("unix", spin), rtt("tcp", spin), rtt("unix", None));
-            let exchanges = cfg.sim.sensors.imu_rate_hz;
-            let bound = 1.0 / (exchanges * rtt_unix);
-            let two = median(rtf.clone());
-            let one = median(inproc);
-            let v = serde_json::json!({
-                "mission": file.name, "runs": runs, "two_process_rtf_median": two, "two_process_rtf_runs": rtf,
-                "in_process_rtf_median": one, "rtt_unix_us": rtt_unix * 1e6, "rtt_tcp_us": rtt_tcp * 1e6,
-                "rtt_unix_blocking_us": rtt_blocking * 1e6, "exchanges_per_sim_s": exchanges, "transport_bound_rtf": bound, "fraction_of_bound": two / bound,
-                "peak_rss_kb": {"autopilot": peaks.0, "sitl": peaks.1},
-            });
+            shell::bench::ensure_dir(&args.log_root)?;
+            let report = shell::bench::run(&cfg, &args)?;
             if json {
                 out!(
                     "{}",
-                    serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+                    serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
                 );
             } else {
-                out!(
-                    "{} (two processes, lockstep, Unix socket, --speed max), {} runs",
-                    file.name,
-                    runs
-                );
-                out!("  real-time factor: median {two:.0}x  runs {rtf:.0?}");
-                out!(
-                    "  in-process real-time factor: median {one:.0}x (ratio {:.1})",
-                    one / two
-                );
-                out!(
-                    "  loopback round trip (busy-polled as the link is): unix {:.1} µs, tcp {:.1} µs; blocking unix {:.1} µs",
-                    rtt_unix * 1e6,
-                    rtt_tcp * 1e6,
-                    rtt_blocking * 1e6
-                );
-                out!("  bound: 1 / ({exchanges} exchanges/s × {:.1} µs) = {bound:.0}x; achieved {:.0} % of it", rtt_unix * 1e6, 100.0 * two / bound);
-                out!("  peak RSS: autopilot {} kB, sitl {} kB", peaks.0, peaks.1);
+                out_part!("{}", report.to_text());
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -549,30 +612,52 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::MissionItems { mission } => {
+        Cmd::MissionItems { mission, format } => {
             let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
-            let items = mission::items::from_plan(&file);
-            let frames = shell::gcs::mission_frames::FrameRef {
-                origin: cfg.gcs.origin,
-                home_z_m: file.start_m[2],
+            match format {
+                ItemsFormat::Json => {
+                    let items = mission::items::from_plan(&file);
+                    out!("{}", items_json(&items, &cfg, file.start_m[2])?);
+                }
+                ItemsFormat::QgcWpl | ItemsFormat::Plan => {
+                    let f = if matches!(format, ItemsFormat::Plan) {
+                        mission::formats::Format::Plan
+                    } else {
+                        mission::formats::Format::Wpl
+                    };
+                    let fm = autopilot::mission_files::mission_to_file(&file, &cfg.gcs.origin);
+                    out_part!("{}", f.write(&fm));
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::MissionFile { file, format } => {
+            let Some(f) = mission::formats::Format::of_path(&file) else {
+                return Err(format!(
+                    "{}: extension not known (.waypoints, .txt: QGC WPL 110; .plan: QGroundControl)",
+                    file.display()
+                ));
             };
-            let wire = shell::gcs::mission_frames::upload_items(&items, &frames)
-                .map_err(|(_, why)| why)?;
-            let rows: Vec<serde_json::Value> = wire
-                .iter()
-                .map(|w| {
-                    serde_json::json!({
-                        "seq": w.seq, "frame": w.frame as u8, "command": w.command as u16,
-                        "current": w.current, "autocontinue": w.autocontinue,
-                        "param1": w.param1, "param2": w.param2, "param3": w.param3,
-                        "param4": w.param4, "x": w.x, "y": w.y, "z": w.z,
-                    })
-                })
-                .collect();
-            out!(
-                "{}",
-                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
-            );
+            let (fm, name) = read_ground_file(&file, f)?;
+            let origin = cfg.gcs.origin;
+            autopilot::mission_files::check_flyable(&fm, &origin)
+                .map_err(|e| format!("{}: {e}", file.display()))?;
+            match format {
+                FileOut::Toml => {
+                    let m = autopilot::mission_files::file_to_mission(&fm, &origin, &name)
+                        .map_err(|e| {
+                            format!(
+                                "{}: flyable, but not an Appendix B plan (take-off, track, land): {e}; --format json lists its items",
+                                file.display()
+                            )
+                        })?;
+                    out_part!("{}", toml::to_string(&m).map_err(|e| e.to_string())?);
+                }
+                FileOut::Json => {
+                    let (items, home) = autopilot::mission_files::from_file(&fm, &origin)?;
+                    out!("{}", items_json(&items, &cfg, home[2])?);
+                }
+            }
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Config { print } => {

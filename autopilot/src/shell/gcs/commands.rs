@@ -292,7 +292,7 @@ fn refused(r: Refusal) -> (MavResult, Option<String>) {
     }
 }
 
-fn request(v: &mut Vehicle, req: Request) -> (MavResult, Option<String>) {
+pub(super) fn request(v: &mut Vehicle, req: Request) -> (MavResult, Option<String>) {
     match v.commander.request(v.t_us, req, v.healthy) {
         Ok(()) => (MavResult::MAV_RESULT_ACCEPTED, None),
         Err(e) => refused(e),
@@ -325,7 +325,7 @@ const MAX_YAW_DEG: f32 = 360.0;
 
 /// A commanded position in the world frame (NaN components: keep), from
 /// COMMAND_INT's frame or COMMAND_LONG's degrees and metres AMSL.
-fn commanded_position(cmd: &CommandIn, r: &FrameRef) -> Result<[f64; 3], String> {
+pub(super) fn commanded_position(cmd: &CommandIn, r: &FrameRef) -> Result<[f64; 3], String> {
     let p = cmd.params;
     match cmd.int_frame {
         Some((frame, x, y)) => {
@@ -369,7 +369,24 @@ fn heading_of_yaw_deg(yaw_deg: f32) -> f64 {
 }
 
 /// Executes one command: its result and, for refusals decided here, the text.
+/// The ArduPilot flavour answers the commands whose meaning differs first
+/// (ardupilot.rs).
 pub fn execute(
+    gcs: &mut Gcs,
+    peer: PeerId,
+    cmd: &CommandIn,
+    v: &mut Vehicle,
+) -> (MavResult, Option<String>) {
+    if gcs.flavour == crate::flavour::Flavour::Ardupilot {
+        if let Some(r) = super::ardupilot::execute(gcs, peer, cmd, v) {
+            return r;
+        }
+    }
+    execute_common(gcs, peer, cmd, v)
+}
+
+/// The commands as both flavours (and PX4 alone) execute them.
+pub(super) fn execute_common(
     gcs: &mut Gcs,
     peer: PeerId,
     cmd: &CommandIn,
@@ -472,6 +489,67 @@ pub fn execute(
                     pos_m: pos,
                     yaw_rad: heading_of_yaw_deg(p[3]),
                 },
+            )
+        }
+        MavCmd::MAV_CMD_DO_ORBIT if v.commander.config().profile.has_orbit() => {
+            // p1 radius (> 0 clockwise), p2 speed, p3 yaw behaviour, p4 orbits
+            // (rad), p5/p6/p7 (x/y/z) the centre: NaN = here (COMMAND_INT:
+            // INT32_MAX), altitude NaN = the current height.
+            let yaw = match crate::commander::orbit::OrbitYaw::from_param(p[2]) {
+                Ok(y) => y,
+                Err(why) => return denied(why),
+            };
+            let center = match cmd.int_frame {
+                Some((_, x, y)) if x == i32::MAX || y == i32::MAX => {
+                    let z = if p[6].is_nan() {
+                        f64::NAN
+                    } else {
+                        match commanded_position(
+                            &CommandIn {
+                                int_frame: cmd.int_frame.map(|(f, _, _)| (f, 0, 0)),
+                                ..*cmd
+                            },
+                            &frames,
+                        ) {
+                            Ok(pos) => pos[2],
+                            Err(why) => return denied(format!("Orbit: {why}")),
+                        }
+                    };
+                    [f64::NAN, f64::NAN, z]
+                }
+                _ => match commanded_position(cmd, &frames) {
+                    Ok(pos) => pos,
+                    Err(why) => return denied(format!("Orbit: {why}")),
+                },
+            };
+            // PX4 reads DO_ORBIT's param 7 as AMSL whatever COMMAND_INT's
+            // frame says, and MAVSDK relies on it (its do_orbit sends an
+            // absolute altitude in COMMAND_INT's default frame,
+            // GLOBAL_RELATIVE_ALT): so do we, for the global frames.
+            let mut center = center;
+            if let Some((Ok(frame), _, _)) = cmd.int_frame {
+                use MavFrame::*;
+                if matches!(
+                    frame,
+                    MAV_FRAME_GLOBAL
+                        | MAV_FRAME_GLOBAL_INT
+                        | MAV_FRAME_GLOBAL_RELATIVE_ALT
+                        | MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                        | MAV_FRAME_GLOBAL_TERRAIN_ALT
+                        | MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+                ) {
+                    center[2] = f64::from(p[6]) - gcs.origin.alt_m;
+                }
+            }
+            request(
+                v,
+                Request::Orbit(crate::commander::orbit::OrbitRequest {
+                    radius_m: f64::from(p[0]),
+                    speed_mps: f64::from(p[1]),
+                    yaw,
+                    center_m: center,
+                    orbits_rad: f64::from(p[3]),
+                }),
             )
         }
         MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
@@ -592,9 +670,11 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
                     gcs: v.params.config().gcs.clone(),
                     link: v.params.config().link.clone(),
                     sim: v.params.config().sim.clone(),
+                    profile: v.params.config().profile,
                     ..Default::default()
                 },
-                Default::default(),
+                // The profile's defaults (px4-sitl's fence, take-off height).
+                v.params.config().profile.extra_defaults(),
             );
             reload(v);
             gcs.log_event(v.t_us, "PARAMS reset to defaults");

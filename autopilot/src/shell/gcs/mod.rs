@@ -14,12 +14,14 @@
 // MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT): they must be answered.
 #![allow(deprecated)]
 
+pub mod ardupilot;
 pub mod commands;
 pub mod fuzz;
 pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
 pub mod param_proto;
+pub mod plans;
 pub mod telemetry;
 pub mod tlog;
 
@@ -81,6 +83,8 @@ pub struct Gcs {
     origin: simlink::frames::GeoOrigin,
     params: ParamProtocol,
     missions: mission_proto::MissionProtocol,
+    /// FENCE and RALLY stores (px4-sitl; `plans`).
+    plans: plans::Plans,
     schedules: HashMap<PeerId, Schedule>,
     /// MAV_RATE_MULT: new peers' schedules start from the defaults times this.
     rate_mult: f64,
@@ -89,11 +93,19 @@ pub struct Gcs {
     incoming: Vec<Incoming>,
     acks: commands::AckCache,
     next_heartbeat_us: u64,
+    /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
+    next_orbit_status_us: u64,
     events: Option<std::io::BufWriter<std::fs::File>>,
     tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
     signing_key_file: Option<PathBuf>,
     wall0: Instant,
+    /// PX4 or ArduPilot dialect (ardupilot.rs); set after [`Gcs::open`].
+    flavour: crate::flavour::Flavour,
+    /// ArduPilot flavour: the ArduCopter mode selected and shown.
+    copter: crate::flavour::CopterModeState,
+    /// ArduPilot flavour: the last GUIDED position target flown (world, m).
+    guided_last: Option<[f64; 3]>,
 }
 
 fn severity(s: Severity) -> MavSeverity {
@@ -125,6 +137,7 @@ impl Gcs {
             origin: setup.origin,
             params: ParamProtocol::new(ids),
             missions: mission_proto::MissionProtocol::new(ids, MISSION_CAPACITY),
+            plans: plans::Plans::new(ids),
             schedules: HashMap::new(),
             rate_mult: setup.rate_mult,
             text_ids: TextIds::new(0xc000, 0xffff),
@@ -132,12 +145,26 @@ impl Gcs {
             incoming: Vec::new(),
             acks: commands::AckCache::default(),
             next_heartbeat_us: 0,
+            next_orbit_status_us: 0,
             events,
             tlog,
             param_file: setup.param_file.clone(),
             signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
+            flavour: crate::flavour::Flavour::Px4,
+            copter: Default::default(),
+            guided_last: None,
         })
+    }
+
+    /// Speak the PX4 (default) or the ArduPilot dialect (docs/mavlink.md
+    /// "Flavours").
+    pub fn set_flavour(&mut self, flavour: crate::flavour::Flavour) {
+        self.flavour = flavour;
+    }
+
+    fn ardupilot(&self) -> bool {
+        self.flavour == crate::flavour::Flavour::Ardupilot
     }
 
     /// The link sockets (tests read the bound ports).
@@ -176,6 +203,8 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -193,6 +222,8 @@ impl Gcs {
         self.params.poll(v.params, &mut self.replies);
         let now = self.wall_ms();
         self.missions.poll(now, &mut self.replies);
+        self.poll_plans(now);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -209,6 +240,7 @@ impl Gcs {
         self.schedule(peer);
         self.dispatch(&m, v);
         self.params.poll(v.params, &mut self.replies);
+        self.log_plan_refusals(v.t_us);
         self.flush_replies();
     }
 
@@ -252,8 +284,33 @@ impl Gcs {
             }
             MavMessage::SET_MODE(s) if s.target_system == self.ids.system => {
                 // Legacy mode change (no acknowledgement in the protocol).
-                let cmd = commands::CommandIn::set_mode(s);
+                let cmd = if self.ardupilot() {
+                    ardupilot::set_mode_command(s)
+                } else {
+                    commands::CommandIn::set_mode(s)
+                };
                 self.command(m, &cmd, v);
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
+                if self.ardupilot() && self.for_us(s.target_system, s.target_component) =>
+            {
+                ardupilot::setpoint_local(self, m, s, v);
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(s)
+                if self.ardupilot() && self.for_us(s.target_system, s.target_component) =>
+            {
+                ardupilot::setpoint_global(self, m, s, v);
+            }
+            MavMessage::MISSION_ITEM_INT(i)
+                if self.ardupilot() && i.current == 2 && self.for_us(i.target_system, 0) =>
+            {
+                ardupilot::guided_item(self, m, i, v);
+            }
+            MavMessage::MISSION_ITEM(i)
+                if self.ardupilot() && i.current == 2 && self.for_us(i.target_system, 0) =>
+            {
+                let item = mission_frames::item_int_from_legacy(i);
+                ardupilot::guided_item(self, m, &item, v);
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
                 if self.for_us(s.target_system, s.target_component) =>
@@ -389,6 +446,25 @@ impl Gcs {
     }
 
     fn mission_message(&mut self, m: &Incoming, msg: &MavMessage, v: &mut Vehicle) {
+        // px4-sitl: FENCE and RALLY have their own stores (`plans`); a
+        // CLEAR_ALL of every type empties them too (the mission store answers).
+        if v.commander.config().profile == crate::profile::Profile::Px4Sitl {
+            match plans::plan_type(msg) {
+                Some(
+                    k @ (MavMissionType::MAV_MISSION_TYPE_FENCE
+                    | MavMissionType::MAV_MISSION_TYPE_RALLY),
+                ) => {
+                    self.plan_message(m, msg, k, v);
+                    return;
+                }
+                Some(MavMissionType::MAV_MISSION_TYPE_ALL)
+                    if matches!(msg, MavMessage::MISSION_CLEAR_ALL(_)) =>
+                {
+                    self.plan_message(m, msg, MavMissionType::MAV_MISSION_TYPE_ALL, v);
+                }
+                _ => {}
+            }
+        }
         let now = self.wall_ms();
         let frames = mission_frames::FrameRef {
             origin: self.origin,
@@ -398,6 +474,11 @@ impl Gcs {
         let extra = *v.params.extra();
         let running = v.commander.mission_running();
         let fence = v.commander.fence();
+        // ArduPilot: seq 0 is home, sent on download and skipped on upload.
+        let ardupilot = self.ardupilot();
+        self.missions
+            .set_home_item(ardupilot.then(|| ardupilot::home_item(self, v)));
+        let zones = v.commander.geofence_zones().clone();
         let mut converted: Option<crate::commander::MissionPlan> = None;
         let mut validate =
             |list: &[MISSION_ITEM_INT_DATA]| -> Result<(), (MavMissionResult, String)> {
@@ -407,7 +488,14 @@ impl Gcs {
                         "Mission running: switch to LOITER before changing it".into(),
                     ));
                 }
-                let items = mission_frames::items_from_wire(list, &frames)?;
+                let rows;
+                let (list_flown, first) = if ardupilot {
+                    rows = ardupilot::without_home(list);
+                    (&rows[..], 1)
+                } else {
+                    (list, 0)
+                };
+                let items = mission_frames::items_from_wire(list_flown, &frames)?;
                 let ctx = mission::items::ItemContext {
                     home_m: home.into(),
                     takeoff_alt_m: extra.takeoff_alt_m,
@@ -418,15 +506,24 @@ impl Gcs {
                     .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
                 // Every point it would fly inside the geofence, up front.
                 fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
-                    let item = c.leg_items.get(leg).copied().unwrap_or(0);
+                    let item = c.leg_items.get(leg).copied().unwrap_or(0) + first;
                     (
                         MavMissionResult::MAV_MISSION_DENIED,
                         format!("item {item}: outside the geofence: {why}"),
                     )
                 })?;
+                zones
+                    .check_sequence(home, &c.sequence)
+                    .map_err(|(leg, why)| {
+                        let item = c.leg_items.get(leg).copied().unwrap_or(0) + first;
+                        (
+                            MavMissionResult::MAV_MISSION_DENIED,
+                            format!("item {item}: outside the uploaded geofence: {why}"),
+                        )
+                    })?;
                 converted = Some(crate::commander::MissionPlan {
                     sequence: c.sequence,
-                    leg_items: c.leg_items,
+                    leg_items: c.leg_items.iter().map(|i| i + first).collect(),
                     item_count: list.len() as u16,
                 });
                 Ok(())
@@ -439,6 +536,7 @@ impl Gcs {
             &mut validate,
             &mut self.replies,
         );
+        self.log_plan_refusals(v.t_us);
         use mission_proto::MissionEvent;
         match event {
             Some(MissionEvent::Uploaded { .. }) => {
@@ -578,6 +676,7 @@ impl Gcs {
             crashed: v.commander.crashed(),
             rx_bad: self.links.counters().rx_bad,
             rx_unsigned: self.links.counters().rx_unsigned,
+            orbit: v.commander.orbit().copied(),
         };
         telemetry::build(id, &snap, self.ids.system)
     }
@@ -638,12 +737,24 @@ impl Gcs {
                 }
             }
         }
+        if self.ardupilot() {
+            self.copter.observe(snap.out.mode);
+        }
         if snap.t_us >= self.next_heartbeat_us {
             self.next_heartbeat_us = snap.t_us + 1_000_000;
             self.replies.push(Reply {
                 peer: ALL_PEERS,
                 msg: telemetry::heartbeat(snap),
             });
+        }
+        if snap.orbit.is_some() && snap.t_us >= self.next_orbit_status_us {
+            self.next_orbit_status_us = snap.t_us + 500_000;
+            if let Some(msg) = telemetry::orbit_status(snap) {
+                self.replies.push(Reply {
+                    peer: ALL_PEERS,
+                    msg,
+                });
+            }
         }
         // Telemetry per peer: a message due on several peers is built once.
         let mut due: Vec<(PeerId, u32)> = Vec::new();
@@ -670,7 +781,12 @@ impl Gcs {
     }
 
     fn flush_replies(&mut self) {
-        let replies = std::mem::take(&mut self.replies);
+        let mut replies = std::mem::take(&mut self.replies);
+        if self.ardupilot() {
+            for r in &mut replies {
+                ardupilot::dress(&mut r.msg, &self.copter);
+            }
+        }
         for r in &replies {
             let frame = if r.peer == ALL_PEERS {
                 self.links.broadcast(&r.msg)
