@@ -860,14 +860,35 @@ impl Commander {
                 fence.max_distance_m
             )));
         }
-        let leg = Leg::Track {
-            transfer: self.transfer(),
-            track: mission::TrackSpec {
-                trajectory: mission::TrajectorySpec::Circle(o.circle),
-                duration_s: o.duration_s,
+        fence
+            .check_point(&o.entry_m)
+            .map_err(|e| Refusal::Denied(format!("Orbit denied: entry point: {}", e.text())))?;
+        self.zones
+            .check(&o.entry_m)
+            .and_then(|()| self.zones.check(&o.center_m))
+            .map_err(|e| Refusal::Denied(format!("Orbit denied: {e}")))?;
+        // Rest to rest onto the tangent behind the start point, then the
+        // entry quintic onto the circle's start state (`orbit::Orbit`).
+        let legs = vec![
+            Leg::Goto {
+                pos_m: o.entry_m.into(),
+                yaw_rad: o.entry_yaw_rad,
+                hold_s: 0.0,
+                acceptance_m: 0.1,
+                transfer: self.transfer(),
             },
-        };
-        self.start_sequence(vec![leg], Purpose::Orbit)?;
+            Leg::Track {
+                transfer: TransferSpec {
+                    duration_s: Some(o.entry_s),
+                    ..self.transfer()
+                },
+                track: mission::TrackSpec {
+                    trajectory: mission::TrajectorySpec::Circle(o.circle),
+                    duration_s: o.duration_s,
+                },
+            },
+        ];
+        self.start_sequence(legs, Purpose::Orbit)?;
         self.orbit = Some(o);
         self.mode = FlightMode::Posctl;
         self.events.push(text(

@@ -89,7 +89,22 @@ pub struct Orbit {
     pub circle: Circle,
     /// How long, s (f64::INFINITY: until another mode or command).
     pub duration_s: f64,
+    /// The entry: the vehicle first flies (rest to rest) to `entry_m` on the
+    /// circle's tangent, `entry_s`·v/2 behind the start point, with heading
+    /// `entry_yaw_rad`; from there a quintic of `entry_s` ends on the circle's
+    /// start state. With that distance the quintic's speed along the tangent is
+    /// v·(3σ² − 2σ³), σ = t/entry_s: monotonic from 0 to v, peak acceleration
+    /// 1.5·v/entry_s (a quintic to a moving state from farther or nearer backs
+    /// up or overshoots first).
+    pub entry_m: Vec3,
+    pub entry_yaw_rad: f64,
+    pub entry_s: f64,
 }
+
+/// Peak tangential acceleration of the orbit's entry, m/s². Choice: 1 m/s².
+pub const ENTRY_ACC_MPS2: f64 = 1.0;
+/// Shortest entry, s (the transfers' minimum).
+pub const MIN_ENTRY_S: f64 = 2.0;
 
 /// Longest orbit, s (a track leg's limit, the missions' one day).
 pub const FOREVER_S: f64 = 86_400.0;
@@ -145,7 +160,20 @@ pub fn plan(req: &OrbitRequest, here: Vec3, yaw_rad: f64) -> Result<Orbit, Refus
     } else {
         FOREVER_S
     };
+    let entry_s = (1.5 * v / ENTRY_ACC_MPS2).max(MIN_ENTRY_S);
+    // Tangent (direction of flight) at the start point: d/dt of (cos, sin)(φ + ωt).
+    let tangent = Vec3::new(-phase.sin(), phase.cos(), 0.0) * omega.signum();
+    let start = Vec3::new(
+        c.x + r.abs() * phase.cos(),
+        c.y + r.abs() * phase.sin(),
+        c.z,
+    );
+    let entry_m = start - tangent * (0.5 * v * entry_s);
+    let entry_yaw_rad = yaw0 - 0.5 * yaw_rate * entry_s;
     Ok(Orbit {
+        entry_m,
+        entry_yaw_rad,
+        entry_s,
         center_m: c,
         radius_m: r,
         speed_mps: v,

@@ -143,12 +143,18 @@ fn orbit_is_the_circle_entered_without_a_step() {
     // by at most a few cm/s per tick (no step), 2 ms apart.
     let mut prev = s.step().setpoint;
     let mut max_dv = 0.0f64;
+    let mut max_r = 0.0f64;
+    let centre = Vec3::new(1.5, 0.0, 2.5);
     for _ in 0..(15.0e6 / DT_US as f64) as usize {
         let sp = s.step().setpoint;
         max_dv = max_dv.max((sp.vel_mps - prev.vel_mps).norm());
+        max_r = max_r.max((sp.pos_m.xy() - centre.xy()).norm());
         prev = sp;
     }
     assert!(max_dv < 0.01, "velocity jump {max_dv} m/s in one tick");
+    // No excursion: the entry point is on the tangent 0.75 m (v·T/2, T = 2 s)
+    // behind the start point, √(1.5² + 0.75²) = 1.68 m from the centre.
+    assert!(max_r < 1.68, "entry reached {max_r:.3} m from the centre");
     // One turn on the circle: radius, height, speed and heading.
     let c = Vec3::new(1.5, 0.0, 2.5);
     for _ in 0..(12.6e6 / DT_US as f64) as usize {
