@@ -98,6 +98,16 @@ fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
 fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
     use std::io::BufRead;
     require_sitl();
+    // A free ground-station TCP port of our own: the default 5760 is shared by
+    // every test binary running beside this one.
+    let tcp = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port().to_string())
+        .expect("a free TCP port");
+    let mut args: Vec<&str> = extra.to_vec();
+    if !extra.contains(&"--tcp") {
+        args.extend(["--tcp", &tcp]);
+    }
     let mut child = Command::new(autopilot_bin())
         .args([
             "sitl",
@@ -106,7 +116,7 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
             "--log-root",
             &logs.display().to_string(),
         ])
-        .args(extra)
+        .args(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -115,6 +125,8 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
     let stderr = child.stderr.take().expect("piped stderr");
     let guard = Guard(Some(child));
     let (tx, rx) = std::sync::mpsc::channel();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let lines = seen.clone();
     std::thread::spawn(move || {
         for line in std::io::BufReader::new(stderr)
             .lines()
@@ -123,12 +135,15 @@ fn serve(extra: &[&str], logs: &Path) -> (Guard, u32, u32) {
             if line.contains(" up (") {
                 let _ = tx.send(());
             }
+            if let Ok(mut v) = lines.lock() {
+                v.push(line);
+            }
         }
     });
-    assert!(
-        rx.recv_timeout(Duration::from_secs(20)).is_ok(),
-        "autopilot sitl never came up"
-    );
+    if rx.recv_timeout(Duration::from_secs(20)).is_err() {
+        let said = seen.lock().map(|v| v.join("\n")).unwrap_or_default();
+        panic!("autopilot sitl never came up; its stderr:\n{said}");
+    }
     let sitl = pid_children(pid).first().copied().unwrap_or(0);
     assert!(sitl != 0, "no sitl child");
     // Fly a little simulated time.
@@ -359,4 +374,54 @@ fn a_ground_station_hears_a_quadrotor_heartbeat() {
     assert_eq!(custom, autopilot::modes::FlightMode::Posctl.custom_mode());
     // Payload byte 4 is the MAV_TYPE: 2 = quadrotor.
     assert_eq!(buf[10 + 4], 2, "MAV_TYPE_QUADROTOR");
+}
+
+/// `bench-link --parallel 2` times real `fly --json` children, alone and two at
+/// once, and reports each flight of the company round against the solo median.
+#[test]
+fn bench_link_times_flights_alone_and_in_company() {
+    require_sitl();
+    let logs = scratch("benchlink");
+    let out = Command::new(autopilot_bin())
+        .args([
+            "bench-link",
+            "--mission",
+            &format!(
+                "{}/../mission/missions/table6-setpoint.toml",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+            "--runs",
+            "1",
+            "--parallel",
+            "2",
+            "--json",
+            "--log-root",
+            &logs.display().to_string(),
+        ])
+        .output()
+        .expect("bench-link runs");
+    assert!(
+        out.status.success(),
+        "bench-link failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let solo = v["two_process_rtf_runs"].as_array().expect("solo runs");
+    assert_eq!(solo.len(), 1);
+    let company = &v["company"];
+    assert_eq!(company["flights_at_once"], 2);
+    let runs = company["rtf_runs"].as_array().expect("company runs");
+    assert_eq!(runs.len(), 2, "one round of two flights");
+    // Every flight ran faster than real time (a collapse to the lockstep's
+    // blocking floor would still be far above 1x; a failed flight is an error).
+    for r in solo.iter().chain(runs) {
+        assert!(r.as_f64().is_some_and(|x| x > 1.0), "real-time factor {r}");
+    }
+    let f = company["fraction_of_solo_median"]
+        .as_f64()
+        .expect("fraction");
+    assert!(f.is_finite() && f > 0.0, "fraction of solo {f}");
+    assert!(v["transport_bound_rtf"]
+        .as_f64()
+        .is_some_and(f64::is_finite));
 }
