@@ -16,7 +16,7 @@
 
 use super::Refusal;
 use mission::Circle;
-use qball::Vec3;
+use qball::{wrap_pi, Vec3};
 
 /// Smallest orbit radius, m. Choice: 0.5 m (Table 6's circles are 0.5-1 m).
 pub const MIN_RADIUS_M: f64 = 0.5;
@@ -187,11 +187,6 @@ pub fn plan(req: &OrbitRequest, here: Vec3, yaw_rad: f64) -> Result<Orbit, Refus
         },
         duration_s,
     })
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI
 }
 
 #[cfg(test)]
