@@ -12,6 +12,7 @@ pub mod flavour;
 pub mod flight;
 pub mod mission_files;
 pub mod modes;
+pub mod overrides;
 pub mod params;
 pub mod pilot;
 pub mod profile;

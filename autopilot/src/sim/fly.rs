@@ -64,7 +64,8 @@ pub fn fly(
         if cmd.hold_integrators {
             sim.reset_controller();
         }
-        let tick = sim.tick(&cmd.setpoint, cmd.motors_on);
+        let mut tick = sim.tick(&cmd.setpoint, cmd.motors_on);
+        tick.phase = Some(cmd.phase);
         on_tick(&tick);
         rec.push(
             t_us,
