@@ -176,6 +176,10 @@ enum Cmd {
         /// accept only signed commands (docs/mavlink.md "Signing").
         #[arg(long, value_name = "FILE")]
         signing_key: Option<PathBuf>,
+        /// Serve the live browser view (docs/view.md) on ADDR:PORT (default
+        /// 127.0.0.1:8088; port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = shell::view::DEFAULT_ADDR)]
+        view: Option<std::net::SocketAddr>,
         /// Present the vehicle as PX4 (default) or ArduPilot's ArduCopter (for
         /// MAVProxy, Mission Planner): overrides the configuration's gcs.flavour.
         #[arg(long, value_enum)]
@@ -210,6 +214,19 @@ enum Cmd {
         /// Use the TCP simulator link of the configuration (PX4's port 4560 + instance).
         #[arg(long, conflicts_with = "sim")]
         sim_tcp: bool,
+        /// Serve the live browser view (docs/view.md) on ADDR:PORT (default
+        /// 127.0.0.1:8088; port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = shell::view::DEFAULT_ADDR)]
+        view: Option<std::net::SocketAddr>,
+    },
+    /// Replay a recorded flight in the browser (docs/view.md): autopilot.csv and
+    /// truth.csv of LOGDIR, with a time slider, play/pause and speed x0.25-x16.
+    View {
+        /// A flight's log folder (printed by `autopilot fly` and `autopilot sitl`).
+        logdir: PathBuf,
+        /// Where to serve it (port 0 picks a free one, printed at start).
+        #[arg(long, value_name = "ADDR:PORT", default_value = shell::view::DEFAULT_ADDR)]
+        addr: std::net::SocketAddr,
     },
     /// Reproduce Tables 4 and 5 (section IV) in-process, both controllers, S and C, noise off and on.
     Repro {
@@ -342,6 +359,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             tcp,
             param_file,
             signing_key,
+            view,
             flavour,
             profile,
         } => {
@@ -383,6 +401,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_tcp_port: tcp,
                 param_file,
                 signing_key,
+                view,
             };
             run.serve().map_err(|e| e.to_string())
         }
@@ -396,6 +415,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             log_root,
             sim,
             sim_tcp,
+            view,
         } => {
             let sim = if sim_tcp {
                 Some(cfg.link.tcp_endpoint(instance))
@@ -418,9 +438,11 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 gcs_tcp_port: None,
                 param_file: None,
                 signing_key: None,
+                view,
             };
             run.fly(&file, json).map_err(|e| e.to_string())
         }
+        Cmd::View { logdir, addr } => shell::view::serve_replay(&cfg, &logdir, addr),
         Cmd::Repro {
             json,
             reference,

@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use simlink::common::MavMessage;
 use simlink::{
-    decode, encode_imu, encode_mocap, encode_truth, CsvLog, Endpoint, GeoOrigin, HilMsg, ImuMsg,
-    Link, LinkError, Listener, MocapMsg, TruthMsg,
+    decode, encode_imu, encode_mocap, encode_truth, encode_truth_position, CsvLog, Endpoint,
+    GeoOrigin, HilMsg, ImuMsg, Link, LinkError, Listener, MocapMsg, TruthMsg,
 };
 use sitl::{SimConfig, StepOutput, Stepper};
 
@@ -70,6 +70,9 @@ pub struct ServeOptions {
     pub start_xy_yaw: [f64; 3],
     pub parent_pid: Option<u32>,
     pub quiet: bool,
+    /// Also send the true position as f32 LOCAL_POSITION_NED after each
+    /// HIL_STATE_QUATERNION (`--precise-truth`, for the autopilot's browser view).
+    pub precise_truth: bool,
 }
 
 /// Why serving ended.
@@ -191,6 +194,7 @@ pub fn serve(cfg: &SimConfig, opts: &ServeOptions) -> u8 {
         f_max: cfg.vehicle.rotor_max_n,
         origin: GeoOrigin::default(),
         row: [0.0; VALUES],
+        precise_truth: opts.precise_truth,
     };
     let end = server.run(&mut Pacer::new(opts.speed, wall_start));
     let wall = wall_start.elapsed();
@@ -323,6 +327,7 @@ struct Server<'a> {
     f_max: f64,
     origin: GeoOrigin,
     row: [f64; VALUES],
+    precise_truth: bool,
 }
 
 impl Server<'_> {
@@ -358,6 +363,13 @@ impl Server<'_> {
         let mut send = |m: &MavMessage| link.send(m).map_err(|e| send_error(out, e));
         if out.truth_delivered {
             send(&encode_truth(&truth, &self.origin))?;
+            if self.precise_truth {
+                send(&encode_truth_position(
+                    out.time_us,
+                    &truth.pos_m,
+                    &truth.vel_mps,
+                ))?;
+            }
         }
         if let Some(m) = &out.mocap {
             send(&encode_mocap(&MocapMsg {
