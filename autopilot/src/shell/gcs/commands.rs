@@ -257,13 +257,13 @@ pub enum Requested {
     Interval(u32),
 }
 
-pub fn requested_messages(cmd: &CommandIn) -> Vec<Requested> {
+pub fn requested_messages(cmd: &CommandIn, flavour: crate::flavour::Flavour) -> Vec<Requested> {
     let p = cmd.params;
     match cmd.cmd {
         Some(MavCmd::MAV_CMD_REQUEST_MESSAGE) => {
             let id = p[0] as u32;
             if id == AVAILABLE_MODES_DATA::ID {
-                let n = crate::modes::ALL_MODES.len() as u8;
+                let n = super::telemetry::mode_count(flavour);
                 let index = p[1] as u8;
                 if index == 0 {
                     (1..=n).map(Requested::Mode).collect()
@@ -599,7 +599,7 @@ pub(super) fn execute_common(
             let Some(id) = integer_param(p[0], 0, MAX_MESSAGE_ID) else {
                 return denied(format!("REQUEST_MESSAGE: message id {} is no id", p[0]));
             };
-            let modes = crate::modes::ALL_MODES.len() as u32;
+            let modes = u32::from(super::telemetry::mode_count(gcs.flavour));
             if id == AVAILABLE_MODES_DATA::ID && integer_param(p[1], 0, modes).is_none() {
                 return denied(format!(
                     "REQUEST_MESSAGE AVAILABLE_MODES: index {} not in 0..={modes}",

@@ -621,7 +621,7 @@ impl Gcs {
         if result != MavResult::MAV_RESULT_ACCEPTED {
             return;
         }
-        for id in commands::requested_messages(cmd) {
+        for id in commands::requested_messages(cmd, self.flavour) {
             match id {
                 commands::Requested::Message(id) => {
                     if let Some(msg) = self.build_now(id, v) {
@@ -629,7 +629,7 @@ impl Gcs {
                     }
                 }
                 commands::Requested::Mode(index) => {
-                    if let Some(msg) = telemetry::available_mode(index) {
+                    if let Some(msg) = telemetry::available_mode(self.flavour, index) {
                         self.replies.push(Reply { peer: m.peer, msg });
                     }
                 }

@@ -9,6 +9,7 @@
 use crate::battery::Battery;
 use crate::commander::{CommanderOutput, LandedState};
 use crate::control::VehicleState;
+use crate::flavour::Flavour;
 use crate::modes::FlightMode;
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
@@ -577,24 +578,59 @@ pub fn build(id: u32, s: &Snapshot, system_id: u8) -> Option<MavMessage> {
     })
 }
 
-/// AVAILABLE_MODES for mode `index` (1-based) of [`crate::modes::ALL_MODES`].
-pub fn available_mode(index: u8) -> Option<MavMessage> {
-    let modes = crate::modes::ALL_MODES;
-    let m = *modes.get(usize::from(index).checked_sub(1)?)?;
+/// How many modes AVAILABLE_MODES lists in `flavour`: PX4's
+/// [`crate::modes::ALL_MODES`], or the ArduCopter modes this vehicle flies
+/// ([`crate::flavour::SUPPORTED`]).
+pub fn mode_count(flavour: Flavour) -> u8 {
+    match flavour {
+        Flavour::Px4 => crate::modes::ALL_MODES.len() as u8,
+        Flavour::Ardupilot => crate::flavour::SUPPORTED.len() as u8,
+    }
+}
+
+/// AVAILABLE_MODES for mode `index` (1-based) of the modes `flavour` has
+/// (see [`mode_count`]): PX4's custom mode numbers and names, or ArduCopter's.
+pub fn available_mode(flavour: Flavour, index: u8) -> Option<MavMessage> {
+    let i = usize::from(index).checked_sub(1)?;
+    let (custom_mode, name, behaviour, standard) = match flavour {
+        Flavour::Px4 => {
+            let m = *crate::modes::ALL_MODES.get(i)?;
+            (
+                m.custom_mode(),
+                m.px4_name().to_string(),
+                m,
+                standard_mode(m),
+            )
+        }
+        Flavour::Ardupilot => {
+            let n = *crate::flavour::SUPPORTED.get(i)?;
+            let m = crate::flavour::behaviour(n)?;
+            use crate::flavour::copter;
+            use MavStandardMode as S;
+            // GUIDED and BRAKE have no standard mode; ALT_HOLD is the standard
+            // altitude hold even though it holds position here (no sticks).
+            let std = match n {
+                copter::GUIDED | copter::BRAKE => S::MAV_STANDARD_MODE_NON_STANDARD,
+                copter::ALT_HOLD => S::MAV_STANDARD_MODE_ALTITUDE_HOLD,
+                _ => standard_mode(m),
+            };
+            (n, crate::flavour::copter_name(n), m, std)
+        }
+    };
     let mut props = MavModeProperty::empty();
     if matches!(
-        m,
+        behaviour,
         FlightMode::Takeoff | FlightMode::Mission | FlightMode::Land | FlightMode::Rtl
     ) {
         props |= MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE;
     }
     Some(MavMessage::AVAILABLE_MODES(AVAILABLE_MODES_DATA {
-        custom_mode: m.custom_mode(),
+        custom_mode,
         properties: props,
-        number_modes: modes.len() as u8,
+        number_modes: mode_count(flavour),
         mode_index: index,
-        standard_mode: standard_mode(m),
-        mode_name: m.px4_name().into(),
+        standard_mode: standard,
+        mode_name: name.as_str().into(),
     }))
 }
 
@@ -663,16 +699,43 @@ mod tests {
 
     #[test]
     fn available_modes_are_indexed_from_one() {
-        assert!(available_mode(0).is_none());
+        assert!(available_mode(Flavour::Px4, 0).is_none());
         let n = crate::modes::ALL_MODES.len() as u8;
-        assert!(available_mode(n + 1).is_none());
-        match available_mode(2) {
+        assert!(available_mode(Flavour::Px4, n + 1).is_none());
+        match available_mode(Flavour::Px4, 2) {
             Some(MavMessage::AVAILABLE_MODES(m)) => {
                 assert_eq!(m.number_modes, n);
                 assert_eq!(m.custom_mode, FlightMode::Offboard.custom_mode());
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn ardupilot_lists_the_copter_modes_it_flies() {
+        let n = mode_count(Flavour::Ardupilot);
+        assert_eq!(usize::from(n), crate::flavour::SUPPORTED.len());
+        assert!(available_mode(Flavour::Ardupilot, n + 1).is_none());
+        let mut listed = Vec::new();
+        for i in 1..=n {
+            match available_mode(Flavour::Ardupilot, i) {
+                Some(MavMessage::AVAILABLE_MODES(m)) => {
+                    assert_eq!(m.number_modes, n);
+                    let name = m.mode_name.to_str().unwrap_or_default().to_string();
+                    assert_eq!(name, crate::flavour::copter_name(m.custom_mode));
+                    listed.push((m.custom_mode, name, m.standard_mode));
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        let g = crate::flavour::copter::GUIDED;
+        assert!(listed.iter().any(|(c, s, st)| *c == g
+            && s == "GUIDED"
+            && *st == MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD));
+        let l = crate::flavour::copter::LAND;
+        assert!(listed
+            .iter()
+            .any(|(c, _, st)| *c == l && *st == MavStandardMode::MAV_STANDARD_MODE_LAND));
     }
 
     #[test]
