@@ -583,3 +583,77 @@ fn force_disarm_in_flight() {
         [0; 4]
     );
 }
+
+/// DO_CHANGE_SPEED beyond the Qball's cruise maximum flies the maximum and says
+/// so (a script written for a faster vehicle still runs); a climb-speed request
+/// and nonsense speeds are refused with the reason; refused PARAM_SETs and the
+/// capped speed are in events.log.
+#[test]
+fn change_speed_caps_at_the_vehicle_limit_and_says_so() {
+    let mut g = vehicle("change-speed", "max");
+    let cruise = |g: &mut Gcs| g.param_read("MPC_XY_CRUISE").map(|v| v.param_value);
+    assert_eq!(
+        g.command(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 1.2, -1.0, 0.0, 0.0, 0.0, 0.0]
+        ),
+        ACCEPTED
+    );
+    assert_eq!(cruise(&mut g), Some(1.2));
+    assert_eq!(
+        g.command(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 12.0, -1.0, 0.0, 0.0, 0.0, 0.0]
+        ),
+        ACCEPTED
+    );
+    assert_eq!(
+        cruise(&mut g),
+        Some(3.0),
+        "capped at MPC_XY_CRUISE's maximum"
+    );
+    let said = g.text_or_wait("12 m/s asked, flying 3 m/s", secs(3));
+    assert!(
+        said.is_some(),
+        "no STATUSTEXT for the cap; texts {:?}",
+        g.texts()
+    );
+    for (p, says) in [
+        (
+            [2.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            "climb speed is not settable",
+        ),
+        ([1.0, 1e30, -1.0, 0.0, 0.0, 0.0, 0.0], "Speed:"),
+    ] {
+        assert_eq!(
+            g.command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, p),
+            DENIED,
+            "{p:?}"
+        );
+        assert!(
+            g.text_or_wait(says, secs(3)).is_some(),
+            "{says}: {:?}",
+            g.texts()
+        );
+    }
+    assert_eq!(cruise(&mut g), Some(3.0), "refusals change nothing");
+    // A refused PARAM_SET is logged with its reason.
+    g.param_set("MPC_XY_CRUISE", 50.0, MavParamType::MAV_PARAM_TYPE_REAL32);
+    g.pump(Duration::from_millis(300));
+    let dir = g.log_dir();
+    let (_, _) = g.stop();
+    let events =
+        std::fs::read_to_string(dir.expect("log dir").join("events.log")).expect("events.log");
+    assert!(
+        events.contains("accepted: Speed: 12 m/s asked, flying 3 m/s"),
+        "{events}"
+    );
+    assert!(
+        events.contains("refused: Speed: climb speed is not settable"),
+        "{events}"
+    );
+    assert!(
+        events.contains("PARAM_SET refused:") && events.contains("MPC_XY_CRUISE"),
+        "{events}"
+    );
+}

@@ -1480,7 +1480,9 @@ fn catalogue(h: [f32; 3]) -> Vec<Case> {
         ("1e30", 1e30),
         ("0", 0.0),
         ("0.01 (below MPC_XY_CRUISE's 0.05)", 0.01),
-        ("3.5 (above 3)", 3.5),
+        // 3 < speed <= 100 flies MPC_XY_CRUISE's maximum and says so
+        // (gcs_commands::change_speed_caps_at_the_vehicle_limit_and_says_so).
+        ("150 (above the 100 m/s sanity bound)", 150.0),
         ("-2", -2.0),
     ] {
         v.push(case(

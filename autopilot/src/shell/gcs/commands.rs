@@ -248,6 +248,10 @@ pub fn ack_message(cmd: &CommandIn, result: MavResult, to: &MavHeader) -> MavMes
     })
 }
 
+/// DO_CHANGE_SPEED requests up to this are capped at the vehicle's cruise
+/// maximum; above it (1e30, overflowed values) they are refused as nonsense.
+const SPEED_SANE_MAX_MPS: f64 = 100.0;
+
 /// What an accepted command asks to be sent after its ACK.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Requested {
@@ -557,13 +561,38 @@ pub(super) fn execute_common(
             if speed == -1.0 || speed.is_nan() {
                 return (MavResult::MAV_RESULT_ACCEPTED, None);
             }
-            match v.params.set("MPC_XY_CRUISE", speed) {
+            // Speed type 2/3 (climb, descent): the climb and descent here are
+            // the take-off and landing profiles, not a settable speed.
+            if p[0] == 2.0 || p[0] == 3.0 {
+                return denied(format!(
+                    "Speed: {} speed is not settable on this vehicle",
+                    if p[0] == 2.0 { "climb" } else { "descent" }
+                ));
+            }
+            // More than the Qball can fly (but a plausible speed): fly what it
+            // can and say so, as a script written for a faster vehicle expects.
+            let max = v
+                .params
+                .get("MPC_XY_CRUISE")
+                .and_then(|(i, _)| v.params.get_index(i))
+                .map_or(3.0, |(d, _)| d.max);
+            let (fly, note) = if speed > max && speed <= SPEED_SANE_MAX_MPS {
+                (
+                    max,
+                    Some(format!(
+                        "Speed: {speed} m/s asked, flying {max} m/s (MPC_XY_CRUISE maximum, the Qball's limit)"
+                    )),
+                )
+            } else {
+                (speed, None)
+            };
+            match v.params.set("MPC_XY_CRUISE", fly) {
                 Ok(_) => {
                     v.commander
                         .set_config(crate::commander::CommanderConfig::from_extra(
                             v.params.extra(),
                         ));
-                    (MavResult::MAV_RESULT_ACCEPTED, None)
+                    (MavResult::MAV_RESULT_ACCEPTED, note)
                 }
                 Err(e) => denied(format!("Speed: {e}")),
             }

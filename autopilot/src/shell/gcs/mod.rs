@@ -432,16 +432,23 @@ impl Gcs {
     }
 
     fn param_message(&mut self, peer: usize, msg: &MavMessage, v: &mut Vehicle) {
-        if let Some(ParamEvent::Changed { name, old, new }) =
-            self.params.handle(peer, msg, v.params, &mut self.replies)
-        {
-            *v.new_config = Some(v.params.config().autopilot.clone());
-            v.commander
-                .set_config(CommanderConfig::from_extra(v.params.extra()));
-            self.log_event(
-                v.t_us,
-                &format!("PARAM {name} {old} -> {new} (peer {peer})"),
-            );
+        match self.params.handle(peer, msg, v.params, &mut self.replies) {
+            Some(ParamEvent::Changed { name, old, new }) => {
+                *v.new_config = Some(v.params.config().autopilot.clone());
+                v.commander
+                    .set_config(CommanderConfig::from_extra(v.params.extra()));
+                self.log_event(
+                    v.t_us,
+                    &format!("PARAM {name} {old} -> {new} (peer {peer})"),
+                );
+            }
+            Some(ParamEvent::Refused { reason }) => {
+                self.log_event(
+                    v.t_us,
+                    &format!("PARAM_SET refused: {reason} (peer {peer})"),
+                );
+            }
+            None => {}
         }
     }
 
@@ -582,7 +589,12 @@ impl Gcs {
         if let Some(t) = text {
             if self.acks.text_due(m.peer, cmd.command, &t, v.t_us) {
                 self.text_to(m.peer, MavSeverity::MAV_SEVERITY_WARNING, &t);
-                self.log_event(v.t_us, &format!("COMMAND {} refused: {t}", cmd.command));
+                let what = if result == MavResult::MAV_RESULT_ACCEPTED {
+                    "accepted"
+                } else {
+                    "refused"
+                };
+                self.log_event(v.t_us, &format!("COMMAND {} {what}: {t}", cmd.command));
             }
         }
         self.acks.put(key, result, v.t_us);

@@ -72,6 +72,8 @@ pub enum ParamEvent {
         old: f64,
         new: f64,
     },
+    /// A PARAM_SET was refused (the STATUSTEXT's reason), for events.log.
+    Refused { reason: String },
 }
 
 /// Ids for chunked (long) STATUSTEXTs. A chunked text needs an id that no other
@@ -442,15 +444,15 @@ impl ParamProtocol {
             .and_then(|name| table.get(name))
             .and_then(|(i, old)| table.get_index(i).map(|(d, _)| (i, d, old)));
         let Some((index, def, old)) = found else {
-            let e = ParamError::Unknown(shown_id(&m.param_id));
+            let reason = ParamError::Unknown(shown_id(&m.param_id)).to_string();
             push_statustext(
                 out,
                 peer,
                 MavSeverity::MAV_SEVERITY_WARNING,
-                &e.to_string(),
+                &reason,
                 &mut self.text_ids,
             );
-            return None;
+            return Some(ParamEvent::Refused { reason });
         };
         let result = decode_set_value(def, m.param_type, m.param_value)
             .and_then(|v| table.set(def.name, v).map_err(|e| e.to_string()));
@@ -478,7 +480,7 @@ impl ParamProtocol {
                     &reason,
                     &mut self.text_ids,
                 );
-                None
+                Some(ParamEvent::Refused { reason })
             }
         }
     }
