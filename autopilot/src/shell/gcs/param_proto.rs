@@ -764,7 +764,13 @@ mod tests {
             let mut out = Vec::new();
             let (i, old) = t.get(name).unwrap();
             let ev = p.handle(9, &set_msg(name, value, ty), &mut t, &mut out);
-            assert_eq!(ev, None, "{name}");
+            assert_eq!(
+                ev,
+                Some(ParamEvent::Refused {
+                    reason: why.to_string()
+                }),
+                "{name}: the refusal is reported for events.log"
+            );
             assert_eq!(t, before, "{name}: table changed");
             let vals = values(&out);
             assert_eq!(vals.len(), 1, "{name}");
@@ -795,7 +801,12 @@ mod tests {
             &mut t,
             &mut out,
         );
-        assert_eq!(ev, None);
+        assert_eq!(
+            ev,
+            Some(ParamEvent::Refused {
+                reason: "NOT_A_PARAM: no such parameter".into()
+            })
+        );
         assert!(values(&out).is_empty());
         assert_eq!(
             texts(&out),
