@@ -87,8 +87,11 @@ fn phase_code(p: Option<Phase>) -> f64 {
     }
 }
 
+/// (w, x, y, z) of a rotation matrix, by the direct (Shepperd) conversion:
+/// `UnitQuaternion::from_matrix` iterates, which cost more than the flight.
 fn quat(r: &nalgebra::Matrix3<f64>) -> [f64; 4] {
-    let q = nalgebra::UnitQuaternion::from_matrix(r);
+    let rot = nalgebra::Rotation3::from_matrix_unchecked(*r);
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&rot);
     [q.w, q.i, q.j, q.k]
 }
 
@@ -183,7 +186,12 @@ fn fly_flight(
         let cfg =
             flight_config(base_config_toml, controller, overrides_json).map_err(FlyFail::Config)?;
         let file = read_mission(mission_text, mission_format).map_err(FlyFail::Mission)?;
-        let mut log = Vec::new();
+        // One row per control tick: reserve for the mission's time limit.
+        let mut log = Vec::with_capacity(if with_log {
+            32 * 1024 * COLUMNS.len()
+        } else {
+            0
+        });
         let started = Instant::now();
         let report = fly::fly(&cfg, &file, seed, |t| {
             if with_log {
@@ -198,7 +206,10 @@ fn fly_flight(
     match run {
         Ok((json, log)) => {
             let rows = log.len() / COLUMNS.len();
-            let bytes: Vec<u8> = log.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let mut bytes = Vec::with_capacity(log.len() * 8);
+            for x in &log {
+                bytes.extend_from_slice(&x.to_le_bytes());
+            }
             Ok((json, PyBytes::new(py, &bytes).unbind(), rows))
         }
         Err(FlyFail::Config(m)) => Err(ConfigError::new_err(m)),
