@@ -90,12 +90,12 @@ def test_same_seed_same_flight_bit_for_bit():
 def test_overrides_are_the_config_keys(tmp_path):
     base = qball.config()
     m = base["sim"]["actual"]["true_mass_kg"]
-    over = {"sim.actual.true_mass_kg": m * 1.2}
-    assert qball.config(over)["sim"]["actual"]["true_mass_kg"] == pytest.approx(m * 1.2)
+    over = {"sim.actual.true_mass_kg": m * 1.1}
+    assert qball.config(over)["sim"]["actual"]["true_mass_kg"] == pytest.approx(m * 1.1)
     f = qball.fly("table6-setpoint", seed=1, overrides=over)
     # The same flight from the CLI with the same key in a config file.
     cfg = tmp_path / "heavy.toml"
-    cfg.write_text(f"[sim.actual]\ntrue_mass_kg = {m * 1.2!r}\n")
+    cfg.write_text(f"[sim.actual]\ntrue_mass_kg = {m * 1.1!r}\n")
     assert strip_wall(f.metrics) == strip_wall(cli_metrics("table6-setpoint", "lars", 1, cfg))
     assert strip_wall(f.metrics) != strip_wall(qball.fly("table6-setpoint", seed=1).metrics)
 
