@@ -76,15 +76,10 @@ const COLUMNS: [&str; 38] = [
 /// The phase names, by the code in the log's `phase` column (−1: none).
 const PHASES: [&str; 5] = ["takeoff", "transfer", "track", "land", "done"];
 
+/// The log's phase code: autopilot.csv's ([`autopilot::flight::phase_code`]),
+/// −1 where no mission phase.
 fn phase_code(p: Option<Phase>) -> f64 {
-    match p {
-        None => -1.0,
-        Some(Phase::Takeoff) => 0.0,
-        Some(Phase::Transfer) => 1.0,
-        Some(Phase::Track) => 2.0,
-        Some(Phase::Land) => 3.0,
-        Some(Phase::Done) => 4.0,
-    }
+    p.map_or(-1.0, autopilot::flight::phase_code)
 }
 
 /// (w, x, y, z) of a rotation matrix, by the direct (Shepperd) conversion:
