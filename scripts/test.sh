@@ -23,5 +23,9 @@ cargo build --release --locked -q
 target/release/autopilot repro > /dev/null
 target/release/autopilot fly mission/missions/table6-setpoint.toml --log-root target/smoke-logs > /dev/null
 # Ground-station tests in Python (pymavlink, tests/python) against the release vehicle.
-scripts/venv.sh && scripts/python_pkg.sh && .venv/bin/pytest -q -n 2 tests/python
+# One command per line: under `set -e` a failure inside an `a && b` list does not stop
+# the script, so a failed venv would have skipped the Python tests and still passed.
+scripts/venv.sh
+scripts/python_pkg.sh
+.venv/bin/pytest -q -n 2 tests/python
 echo "all tests passed"
