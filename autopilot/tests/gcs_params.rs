@@ -2,12 +2,14 @@
 //! _READ / PARAM_SET, PREFLIGHT_STORAGE) against the `autopilot sitl` vehicle:
 //! the table of docs/parameters.md, PX4's bytewise INT32 encoding and the
 //! C-cast one pymavlink sends (param_proto.rs), refusals with the unchanged
-//! value, the parameter file, and gains changed in flight.
+//! value, the parameter file, and gains changed in flight. Each test runs in
+//! both flavours (`name::px4`, `name::ardupilot`: common/flavour.rs); the
+//! ArduPilot flavour answers INT32 values C-cast.
 
 mod common;
 
-use common::px4_mode as mode;
-use common::{documented_params, int_bits, param_name, Gcs, VehicleOpts};
+use common::flavour::{both_flavours, Flavour, Mode};
+use common::{documented_params, int_bits, param_name, Gcs};
 use mavlink::dialects::common::*;
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -21,25 +23,12 @@ fn secs(s: u64) -> Duration {
     Duration::from_secs(s)
 }
 
-fn vehicle(name: &str, speed: &'static str) -> Gcs {
-    let mut g = Gcs::start(
-        name,
-        VehicleOpts {
-            speed,
-            ..Default::default()
-        },
-    );
-    assert!(g.wait_healthy(secs(10)), "{name}: never healthy");
-    g
-}
-
-/// The value a PARAM_VALUE carries: REAL32 as is, INT32 bytewise.
-fn value_of(v: &PARAM_VALUE_DATA) -> f64 {
-    match v.param_type {
-        MavParamType::MAV_PARAM_TYPE_INT32 => f64::from(v.param_value.to_bits() as i32),
-        _ => f64::from(v.param_value),
-    }
-}
+both_flavours!(
+    list_is_the_documented_table,
+    read_set_and_refusals,
+    storage_round_trip,
+    armed_refusals_takeoff_alt_and_gain_in_flight,
+);
 
 fn storage(g: &mut Gcs, action: f32) -> Option<MavResult> {
     g.command(
@@ -49,16 +38,15 @@ fn storage(g: &mut Gcs, action: f32) -> Option<MavResult> {
 }
 
 /// Reads `name` and checks the vehicle holds `want`.
-fn assert_holds(g: &mut Gcs, name: &str, want: f64) {
+fn assert_holds(f: Flavour, g: &mut Gcs, name: &str, want: f64) {
     let v = g
         .param_read(name)
         .unwrap_or_else(|| panic!("no PARAM_VALUE for {name}"));
-    assert_eq!(value_of(&v), want, "{name} held");
+    assert_eq!(f.value_of(&v), want, "{name} held");
 }
 
 /// PARAM_REQUEST_LIST: the whole table of docs/parameters.md, each index once.
-#[test]
-fn list_is_the_documented_table() {
+fn list_is_the_documented_table(f: Flavour) {
     let doc = documented_params();
     assert!(
         doc.len() >= 30,
@@ -67,7 +55,7 @@ fn list_is_the_documented_table() {
     for (k, d) in doc.iter().enumerate() {
         assert_eq!(d.index, k, "docs table rows out of order at {}", d.name);
     }
-    let mut g = vehicle("par-list", "1");
+    let mut g = f.vehicle("par-list", "1");
     g.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
         target_system: g.system_id,
         target_component: 1,
@@ -104,7 +92,7 @@ fn list_is_the_documented_table() {
         };
         assert_eq!(v.param_type, ty, "{name}: type");
         // The documented default, as an f32 (REAL32) or exactly (INT32).
-        let held = value_of(v);
+        let held = f.value_of(v);
         let tol = if ty == INT32 {
             0.0
         } else {
@@ -120,9 +108,8 @@ fn list_is_the_documented_table() {
 
 /// PARAM_REQUEST_READ by name and by index, PARAM_SET of REAL32 and INT32
 /// (both encodings), and every refusal on the floor.
-#[test]
-fn read_set_and_refusals() {
-    let mut g = vehicle("par-set", "1");
+fn read_set_and_refusals(f: Flavour) {
+    let mut g = f.vehicle("par-set", "1");
     let doc = documented_params();
     let index_of = |n: &str| doc.iter().position(|d| d.name == n).expect("documented");
 
@@ -149,10 +136,11 @@ fn read_set_and_refusals() {
     let v = g.param_set("LARS_X_K1", 4.5, REAL32).expect("PARAM_VALUE");
     assert_eq!(v.param_value, 4.5);
     assert_eq!(usize::from(v.param_index), index_of("LARS_X_K1"));
-    assert_holds(&mut g, "LARS_X_K1", 4.5);
+    assert_holds(f, &mut g, "LARS_X_K1", 4.5);
 
-    // INT32, bytewise (QGC, MAVSDK) and C-cast (pymavlink), both accepted;
-    // the answer is always bytewise.
+    // INT32, bytewise (QGC, MAVSDK) and C-cast (pymavlink), both accepted in
+    // both flavours; the answer is always the flavour's encoding (PX4
+    // bytewise, ArduPilot C-cast).
     let cases: [(&str, f32, MavParamType, i32); 4] = [
         ("LARS_REF", int_bits(0), INT32, 0),
         ("LARS_REF", 1.0, INT32, 1),
@@ -163,11 +151,16 @@ fn read_set_and_refusals() {
         let v = g.param_set(name, raw, ty).expect("PARAM_VALUE");
         assert_eq!(v.param_type, INT32, "{name}");
         assert_eq!(
-            v.param_value.to_bits() as i32,
-            want,
+            v.param_value.to_bits(),
+            f.int_param(want).to_bits(),
+            "{name} <- {raw:e} as {ty:?}: the answer's encoding"
+        );
+        assert_eq!(
+            f.value_of(&v),
+            f64::from(want),
             "{name} <- {raw:e} as {ty:?}"
         );
-        assert_holds(&mut g, name, f64::from(want));
+        assert_holds(f, &mut g, name, f64::from(want));
     }
     let warned: Vec<String> = g
         .texts()
@@ -212,10 +205,10 @@ fn read_set_and_refusals() {
     ];
     for (name, raw, ty, held, why) in refusals {
         let v = g.param_set(name, raw, ty).expect("PARAM_VALUE");
-        assert_eq!(value_of(&v), held, "{name} <- {raw}: reply");
+        assert_eq!(f.value_of(&v), held, "{name} <- {raw}: reply");
         let t = g.wait_text(name, secs(2)).expect("refusal text");
         assert_eq!(t, why);
-        assert_holds(&mut g, name, held);
+        assert_holds(f, &mut g, name, held);
     }
     // An unknown name: only a warning.
     g.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
@@ -238,10 +231,9 @@ fn read_set_and_refusals() {
 /// PREFLIGHT_STORAGE: save (1) writes the --param-file, a new vehicle on the
 /// same file starts with its values, reset (2) restores the defaults, and
 /// load (0) reads the file again.
-#[test]
-fn storage_round_trip() {
-    let root = common::scratch("par-store");
-    let mut g = Gcs::start_in(root.clone(), VehicleOpts::default());
+fn storage_round_trip(f: Flavour) {
+    let root = common::scratch(&format!("par-store-{}", f.name()));
+    let mut g = f.start_in(root.clone(), "1");
     assert!(g.wait_healthy(secs(10)));
     assert_eq!(
         g.param_set("LARS_X_K1", 4.5, REAL32).map(|v| v.param_value),
@@ -253,9 +245,9 @@ fn storage_round_trip() {
         Some(0.75)
     );
     assert_eq!(
-        g.param_set("CTRL_TYPE", int_bits(1), INT32)
-            .map(|v| v.param_value.to_bits()),
-        Some(1)
+        g.param_set("CTRL_TYPE", f.int_param(1), INT32)
+            .map(|v| f.value_of(&v)),
+        Some(1.0)
     );
     assert_eq!(storage(&mut g, 1.0), ACCEPTED, "save");
     let file = root.join("params.txt");
@@ -277,17 +269,17 @@ fn storage_round_trip() {
     assert_eq!(code, Some(130), "SIGINT exit");
 
     // A new vehicle on the same parameter file.
-    let mut g = Gcs::start_in(root.clone(), VehicleOpts::default());
-    assert_holds(&mut g, "LARS_X_K1", 4.5);
-    assert_holds(&mut g, "MPC_XY_CRUISE", 0.75);
-    assert_holds(&mut g, "CTRL_TYPE", 1.0);
+    let mut g = f.start_in(root.clone(), "1");
+    assert_holds(f, &mut g, "LARS_X_K1", 4.5);
+    assert_holds(f, &mut g, "MPC_XY_CRUISE", 0.75);
+    assert_holds(f, &mut g, "CTRL_TYPE", 1.0);
     // Reset to defaults, then load the file again.
     assert_eq!(storage(&mut g, 2.0), ACCEPTED, "reset");
-    assert_holds(&mut g, "LARS_X_K1", 3.0);
-    assert_holds(&mut g, "CTRL_TYPE", 0.0);
+    assert_holds(f, &mut g, "LARS_X_K1", 3.0);
+    assert_holds(f, &mut g, "CTRL_TYPE", 0.0);
     assert_eq!(storage(&mut g, 0.0), ACCEPTED, "load");
-    assert_holds(&mut g, "LARS_X_K1", 4.5);
-    assert_holds(&mut g, "CTRL_TYPE", 1.0);
+    assert_holds(f, &mut g, "LARS_X_K1", 4.5);
+    assert_holds(f, &mut g, "CTRL_TYPE", 1.0);
     // An action that does not exist: DENIED.
     assert_eq!(
         storage(&mut g, 3.0),
@@ -299,19 +291,22 @@ fn storage_round_trip() {
 /// Armed: CTRL_TYPE and loading the file are refused; MIS_TAKEOFF_ALT and a
 /// z-loop gain change are taken, the take-off goes to the new height, the
 /// hover survives the gain change, and events.log records both changes.
-#[test]
-fn armed_refusals_takeoff_alt_and_gain_in_flight() {
-    let mut g = vehicle("par-flight", "2");
+/// ArduPilot: MIS_TAKEOFF_ALT is only PX4's default for a NaN param 7 (an
+/// ArduCopter take-off always names its height), so the take-off asks for
+/// 1.5 m itself; the parameter change is taken and logged all the same.
+fn armed_refusals_takeoff_alt_and_gain_in_flight(f: Flavour) {
+    let mut g = f.vehicle("par-flight", "2");
+    f.guided(&mut g);
     assert_eq!(g.arm(), ACCEPTED, "arm");
     assert!(g.wait_armed(true, secs(3)));
     // CTRL_TYPE rebuilds the controller: refused armed, value unchanged.
     let v = g
-        .param_set("CTRL_TYPE", int_bits(1), INT32)
+        .param_set("CTRL_TYPE", f.int_param(1), INT32)
         .expect("PARAM_VALUE");
-    assert_eq!(v.param_value.to_bits(), 0, "CTRL_TYPE reply while armed");
+    assert_eq!(f.value_of(&v), 0.0, "CTRL_TYPE reply while armed");
     let t = g.wait_text("CTRL_TYPE", secs(2)).expect("refusal text");
     assert!(t.contains("disarm first"), "{t}");
-    assert_holds(&mut g, "CTRL_TYPE", 0.0);
+    assert_holds(f, &mut g, "CTRL_TYPE", 0.0);
     // Loading or resetting the parameters armed: not now.
     assert_eq!(storage(&mut g, 0.0), TEMP_REJECTED, "load while armed");
     assert_eq!(storage(&mut g, 2.0), TEMP_REJECTED, "reset while armed");
@@ -320,9 +315,13 @@ fn armed_refusals_takeoff_alt_and_gain_in_flight() {
         .param_set("MIS_TAKEOFF_ALT", 1.5, REAL32)
         .expect("PARAM_VALUE");
     assert_eq!(v.param_value, 1.5);
-    assert_eq!(g.takeoff_default(), ACCEPTED, "take-off");
+    let height = match f {
+        Flavour::Px4 => None,
+        Flavour::Ardupilot => Some(1.5),
+    };
+    assert_eq!(f.takeoff(&mut g, height), ACCEPTED, "take-off");
     assert!(
-        g.wait_mode(mode::LOITER, Some(true), secs(30)),
+        g.wait_mode(f.mode(Mode::Hover), Some(true), secs(30)),
         "take-off never ended; texts {:?}",
         g.texts()
     );

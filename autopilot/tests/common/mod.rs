@@ -4,6 +4,8 @@
 
 #![allow(dead_code)] // each test file uses a different part of it
 
+pub mod flavour;
+
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message, MessageData};
 use std::net::{SocketAddr, UdpSocket};

@@ -62,6 +62,19 @@ pub fn execute(gcs: &mut Gcs, peer: PeerId, cmd: &CommandIn, v: &mut Vehicle) ->
             }
             set_mode(gcs, number as u32, v)
         }
+        // The standard mode as AVAILABLE_MODES lists it (telemetry.rs): the
+        // first ArduCopter mode advertising it, selected as DO_SET_MODE would
+        // (so ALTITUDE_HOLD is ALT_HOLD, POSITION_HOLD LOITER).
+        MavCmd::MAV_CMD_DO_SET_STANDARD_MODE => {
+            let want = p[0];
+            let n = (want.is_finite() && want.fract() == 0.0 && want > 0.0 && want < 256.0)
+                .then(|| copter_of_standard(want as u8))
+                .flatten();
+            match n {
+                Some(n) => set_mode(gcs, n, v),
+                None => denied(format!("Standard mode {want} is not available")),
+            }
+        }
         MavCmd::MAV_CMD_NAV_TAKEOFF => {
             let alt = f64::from(p[6]);
             if !alt.is_finite() || alt <= 0.0 {
@@ -182,6 +195,35 @@ fn set_mode(gcs: &mut Gcs, n: u32, v: &mut Vehicle) -> Answer {
         gcs.copter.select(n);
     }
     r
+}
+
+/// The first ArduCopter mode whose AVAILABLE_MODES entry is standard mode
+/// `std` (None: no mode here is; NON_STANDARD is never one).
+fn copter_of_standard(std: u8) -> Option<u32> {
+    let n = super::telemetry::mode_count(flavour::Flavour::Ardupilot);
+    (1..=n).find_map(
+        |i| match super::telemetry::available_mode(flavour::Flavour::Ardupilot, i) {
+            Some(MavMessage::AVAILABLE_MODES(a))
+                if a.standard_mode as u8 == std
+                    && a.standard_mode != MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD =>
+            {
+                Some(a.custom_mode)
+            }
+            _ => None,
+        },
+    )
+}
+
+/// The standard mode AVAILABLE_MODES lists ArduCopter mode `n` as
+/// (NON_STANDARD for a mode not flown here).
+fn standard_of_copter(n: u32) -> MavStandardMode {
+    let f = flavour::Flavour::Ardupilot;
+    (1..=super::telemetry::mode_count(f))
+        .find_map(|i| match super::telemetry::available_mode(f, i) {
+            Some(MavMessage::AVAILABLE_MODES(a)) if a.custom_mode == n => Some(a.standard_mode),
+            _ => None,
+        })
+        .unwrap_or(MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD)
 }
 
 /// SET_MODE as ArduPilot reads it: custom_mode is the ArduCopter number.
@@ -442,6 +484,8 @@ pub fn dress(msg: &mut MavMessage, state: &CopterModeState) {
             let mode = FlightMode::from_custom_mode(c.custom_mode).unwrap_or(FlightMode::Posctl);
             c.custom_mode = state.shown(mode);
             c.intended_custom_mode = c.custom_mode;
+            // The standard mode AVAILABLE_MODES gives that number.
+            c.standard_mode = standard_of_copter(c.custom_mode);
         }
         MavMessage::AUTOPILOT_VERSION(a) => {
             use MavProtocolCapability as C;
@@ -498,6 +542,32 @@ mod tests {
             panic!("not a PARAM_VALUE")
         };
         assert_eq!(p.param_value, 3.0);
+    }
+
+    #[test]
+    fn standard_modes_select_the_first_copter_mode_listing_them() {
+        use MavStandardMode as S;
+        let n = |s: S| copter_of_standard(s as u8);
+        assert_eq!(
+            n(S::MAV_STANDARD_MODE_ALTITUDE_HOLD),
+            Some(copter::ALT_HOLD)
+        );
+        assert_eq!(n(S::MAV_STANDARD_MODE_POSITION_HOLD), Some(copter::LOITER));
+        assert_eq!(n(S::MAV_STANDARD_MODE_LAND), Some(copter::LAND));
+        assert_eq!(n(S::MAV_STANDARD_MODE_MISSION), Some(copter::AUTO));
+        assert_eq!(n(S::MAV_STANDARD_MODE_NON_STANDARD), None);
+        assert_eq!(
+            standard_of_copter(copter::GUIDED),
+            S::MAV_STANDARD_MODE_NON_STANDARD
+        );
+        assert_eq!(
+            standard_of_copter(copter::ALT_HOLD),
+            S::MAV_STANDARD_MODE_ALTITUDE_HOLD
+        );
+        assert_eq!(
+            standard_of_copter(copter::POSHOLD),
+            S::MAV_STANDARD_MODE_POSITION_HOLD
+        );
     }
 
     #[test]
