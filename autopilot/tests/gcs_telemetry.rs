@@ -1,12 +1,13 @@
 //! Telemetry as a ground station receives it from the `autopilot sitl`
 //! vehicle: default stream rates on simulation time, message-interval
 //! commands, REQUEST_MESSAGE, values on the floor and in flight, several
-//! ground stations (UDP and TCP), and the `.tlog`.
+//! ground stations (UDP and TCP), and the `.tlog`. Each test runs in both
+//! flavours (`name::px4`, `name::ardupilot`: common/flavour.rs).
 
 mod common;
 
-use common::px4_mode as mode;
-use common::{Gcs, VehicleOpts};
+use common::flavour::{both_flavours, Flavour, Mode};
+use common::Gcs;
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message, MessageData};
 use std::collections::BTreeMap;
@@ -21,17 +22,15 @@ fn secs(s: u64) -> Duration {
     Duration::from_secs(s)
 }
 
-fn vehicle(name: &str, speed: &'static str) -> Gcs {
-    let mut g = Gcs::start(
-        name,
-        VehicleOpts {
-            speed,
-            ..Default::default()
-        },
-    );
-    assert!(g.wait_healthy(secs(10)), "{name}: never healthy");
-    g
-}
+both_flavours!(
+    default_rates_on_sim_time,
+    time_fields_follow_the_simulation_at_speed_4,
+    message_interval_and_request_message,
+    message_interval_of_heartbeat_and_of_unavailable_messages,
+    on_the_floor,
+    in_flight,
+    several_ground_stations_and_the_tlog,
+);
 
 /// The simulation time a message carries, µs (None: it has no time field).
 fn stamp_us(m: &MavMessage) -> Option<u64> {
@@ -110,9 +109,8 @@ fn get_interval(g: &mut Gcs, id: u32) -> (Option<MavResult>, Option<i32>) {
 
 /// The default streams of a ground-station link, at their PX4-like rates on
 /// simulation time (telemetry.rs DEFAULT_STREAMS), at --speed 1.
-#[test]
-fn default_rates_on_sim_time() {
-    let mut g = vehicle("tel-rates", "1");
+fn default_rates_on_sim_time(f: Flavour) {
+    let mut g = f.vehicle("tel-rates", "1");
     let wall0 = Instant::now();
     // 4.5 s of simulation time (the vehicle's clock, from ATTITUDE): at least
     // two of the 0.5 Hz messages, so each has an interval. Pumped by sim time,
@@ -188,9 +186,8 @@ fn default_rates_on_sim_time() {
 }
 
 /// At --speed 4 the time fields advance four times as fast as the wall clock.
-#[test]
-fn time_fields_follow_the_simulation_at_speed_4() {
-    let mut g = vehicle("tel-speed4", "4");
+fn time_fields_follow_the_simulation_at_speed_4(f: Flavour) {
+    let mut g = f.vehicle("tel-speed4", "4");
     let first = |g: &mut Gcs| {
         g.next(secs(2), |m| match m {
             MavMessage::ATTITUDE(a) => Some((Instant::now(), a.time_boot_ms)),
@@ -209,9 +206,8 @@ fn time_fields_follow_the_simulation_at_speed_4() {
 }
 
 /// SET_MESSAGE_INTERVAL / GET_MESSAGE_INTERVAL / REQUEST_MESSAGE.
-#[test]
-fn message_interval_and_request_message() {
-    let mut g = vehicle("tel-interval", "2");
+fn message_interval_and_request_message(f: Flavour) {
+    let mut g = f.vehicle("tel-interval", "2");
     let att = ATTITUDE_DATA::ID;
     // 200 000 µs: 5 Hz (simulation time).
     assert_eq!(interval(&mut g, att, 200_000.0), ACCEPTED, "ATTITUDE 5 Hz");
@@ -290,9 +286,8 @@ fn message_interval_and_request_message() {
 /// stream) and of a message the vehicle cannot send at all. The spec's
 /// MESSAGE_INTERVAL.interval_us: -1 disabled, 0 not available, > 0 the
 /// interval.
-#[test]
-fn message_interval_of_heartbeat_and_of_unavailable_messages() {
-    let mut g = vehicle("tel-getint", "1");
+fn message_interval_of_heartbeat_and_of_unavailable_messages(f: Flavour) {
+    let mut g = f.vehicle("tel-getint", "1");
     assert_eq!(
         get_interval(&mut g, HEARTBEAT_DATA::ID),
         (ACCEPTED, Some(1_000_000)),
@@ -307,9 +302,8 @@ fn message_interval_of_heartbeat_and_of_unavailable_messages() {
 }
 
 /// What a ground station sees of a healthy vehicle on the floor.
-#[test]
-fn on_the_floor() {
-    let mut g = vehicle("tel-floor", "1");
+fn on_the_floor(f: Flavour) {
+    let mut g = f.vehicle("tel-floor", "1");
     use MavSysStatusSensor as S;
     let s = g
         .next(secs(3), |m| match m {
@@ -408,13 +402,19 @@ fn on_the_floor() {
     assert!(g.wait_landed_state(MavLandedState::MAV_LANDED_STATE_ON_GROUND, secs(3)));
     let hb = g.heartbeat().expect("heartbeat");
     assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_QUADROTOR);
+    let autopilot = match f {
+        Flavour::Px4 => MavAutopilot::MAV_AUTOPILOT_PX4,
+        Flavour::Ardupilot => MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+    };
+    assert_eq!(hb.autopilot, autopilot);
+    assert_eq!(hb.custom_mode, f.mode(Mode::Idle), "the start mode");
 }
 
 /// A flight: landed states in order, PWM in range, the target at the
 /// take-off height, the battery draining.
-#[test]
-fn in_flight() {
-    let mut g = vehicle("tel-flight", "4");
+fn in_flight(f: Flavour) {
+    let mut g = f.vehicle("tel-flight", "4");
     let battery = |g: &mut Gcs| {
         g.next(secs(3), |m| match m {
             MavMessage::BATTERY_STATUS(b) => Some(b.clone()),
@@ -423,11 +423,16 @@ fn in_flight() {
         .expect("BATTERY_STATUS")
     };
     let ground = battery(&mut g);
+    f.guided(&mut g);
     assert_eq!(g.arm(), ACCEPTED);
-    assert_eq!(g.takeoff_default(), ACCEPTED);
-    assert!(g.wait_mode(mode::LOITER, Some(true), secs(30)), "no hover");
+    assert_eq!(f.takeoff(&mut g, None), ACCEPTED);
+    assert!(
+        g.wait_mode(f.mode(Mode::Hover), Some(true), secs(30)),
+        "no hover"
+    );
     assert!(g.wait_settled_z(-1.0, 0.05, 1000, secs(20)).is_some());
-    // The set-point is the take-off height (MIS_TAKEOFF_ALT = 1 m), exactly.
+    // The set-point is the take-off height (1 m: MIS_TAKEOFF_ALT, or
+    // ArduCopter's param 7), exactly.
     let t = g
         .next(secs(2), |m| match m {
             MavMessage::POSITION_TARGET_LOCAL_NED(t) => Some(t.clone()),
@@ -494,7 +499,7 @@ fn in_flight() {
         ACCEPTED
     );
     assert!(
-        g.wait_mode(mode::POSCTL, Some(false), secs(60)),
+        g.wait_mode(f.mode(Mode::Idle), Some(false), secs(60)),
         "never landed; texts {:?}",
         g.texts()
     );
@@ -619,13 +624,12 @@ fn tlog_records(bytes: &[u8]) -> Result<Vec<(u64, &[u8])>, String> {
 /// A second UDP ground station and a TCP one are served alongside the first;
 /// each gets its own answers, rates are per link, and the `.tlog` records
 /// all of it.
-#[test]
-fn several_ground_stations_and_the_tlog() {
+fn several_ground_stations_and_the_tlog(f: Flavour) {
     let unix0 = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .expect("clock")
         .as_micros() as u64;
-    let mut g = vehicle("tel-multi", "1");
+    let mut g = f.vehicle("tel-multi", "1");
     let sys = g.system_id;
     let vehicle_addr = g.vehicle.expect("vehicle address");
 
