@@ -7,12 +7,19 @@
 //! The protocol's retries run on wall time (a link property), so the
 //! protocol tests run at --speed 1; the flights run at --speed 4 and measure
 //! everything on the vehicle's clock (time_boot_ms).
+//!
+//! Each test runs in both flavours (`name::px4`, `name::ardupilot`:
+//! common/flavour.rs). The lists here are numbered from 0; in the ArduPilot
+//! flavour they go up with a home row first (item k is row k + 1), and every
+//! seq the vehicle says (requests, MISSION_CURRENT, MISSION_ITEM_REACHED, the
+//! item a refusal names) is a row.
 
 #![allow(deprecated)] // MISSION_SET_CURRENT, MISSION_REQUEST, the `_INT` frames
 
 mod common;
 
-use common::{Gcs, Upload, VehicleOpts};
+use common::flavour::{both_flavours, Flavour};
+use common::{Gcs, Upload};
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
 use mission::items::{cmd, ItemContext};
@@ -154,11 +161,24 @@ fn same_items(a: &[MISSION_ITEM_INT_DATA], b: &[MISSION_ITEM_INT_DATA]) -> Resul
     Ok(())
 }
 
+both_flavours!(
+    upload_download_and_clear,
+    refused_uploads_leave_the_previous_mission,
+    an_out_of_order_item_is_dropped_and_the_expected_one_re_requested,
+    more_items_than_the_capacity_is_no_space,
+    a_silent_upload_is_re_requested_then_cancelled,
+    set_current_broadcasts_mission_current,
+    a_waypoint_mission_flies_in_order_and_lands_at_the_last_waypoint,
+    every_shipped_mission_round_trips_toml_items_upload_download_toml,
+    an_appendix_b_vertical_circle_flown_from_mission_items,
+    the_current_item_is_the_same_in_mission_current_and_the_download,
+);
+
 /// Uploads and asserts the protocol's happy path: one MISSION_REQUEST_INT
-/// per item, in order, then MISSION_ACK ACCEPTED.
-fn upload_ok(g: &mut Gcs, items: &[MISSION_ITEM_INT_DATA]) -> Upload {
-    let up = g.upload_mission(items);
-    let want: Vec<u16> = (0..items.len() as u16).collect();
+/// per row, in order, then MISSION_ACK ACCEPTED.
+fn upload_ok(f: Flavour, g: &mut Gcs, items: &[MISSION_ITEM_INT_DATA]) -> Upload {
+    let up = f.upload(g, items);
+    let want = f.rows(&(0..items.len() as u16).collect::<Vec<_>>());
     assert_eq!(up.requests, want, "one request per item, in order");
     assert_eq!(
         up.legacy_requests, 0,
@@ -180,18 +200,17 @@ fn upload_ok(g: &mut Gcs, items: &[MISSION_ITEM_INT_DATA]) -> Upload {
     up
 }
 
-fn assert_mission_is(g: &mut Gcs, items: &[MISSION_ITEM_INT_DATA], what: &str) {
-    let back = g.download_mission().expect("download");
+fn assert_mission_is(f: Flavour, g: &mut Gcs, items: &[MISSION_ITEM_INT_DATA], what: &str) {
+    let back = f.download(g).expect("download");
     if let Err(e) = same_items(items, &back) {
         panic!("{what}: {e}");
     }
 }
 
-#[test]
-fn upload_download_and_clear() {
-    let mut g = Gcs::start("mis-updown", VehicleOpts::default());
+fn upload_download_and_clear(f: Flavour) {
+    let mut g = f.start("mis-updown", "1");
     let items = waypoint_mission();
-    let up = upload_ok(&mut g, &items);
+    let up = upload_ok(f, &mut g, &items);
     let id = up.ack.as_ref().unwrap().opaque_id;
     assert_ne!(id, 0, "a stored mission has a plan id");
 
@@ -208,8 +227,8 @@ fn upload_download_and_clear() {
         _ => None,
     })
     .expect("MISSION_COUNT");
-    assert_eq!((c.count, c.opaque_id), (4, id));
-    let back = g.download_mission().expect("download");
+    assert_eq!((c.count, c.opaque_id), (f.row(4), id));
+    let back = f.download(&mut g).expect("download");
     same_items(&items, &back).unwrap();
     let flags: Vec<u8> = back.iter().map(|i| i.current).collect();
     assert_eq!(flags, [1, 0, 0, 0], "item 0 is current after an upload");
@@ -219,7 +238,7 @@ fn upload_download_and_clear() {
         g.clear_mission(),
         Some(MavMissionResult::MAV_MISSION_ACCEPTED)
     );
-    assert!(g.download_mission().expect("download").is_empty());
+    assert!(f.download(&mut g).expect("download").is_empty());
     let cur = next(&mut g, secs(2.5), |m| match m {
         MavMessage::MISSION_CURRENT(c) => Some(c.clone()),
         _ => None,
@@ -232,11 +251,12 @@ fn upload_download_and_clear() {
     );
 }
 
-#[test]
-fn refused_uploads_leave_the_previous_mission() {
-    let mut g = Gcs::start("mis-refuse", VehicleOpts::default());
+fn refused_uploads_leave_the_previous_mission(f: Flavour) {
+    let mut g = f.start("mis-refuse", "1");
     let good = waypoint_mission();
-    let id = upload_ok(&mut g, &good).ack.unwrap().opaque_id;
+    let id = upload_ok(f, &mut g, &good).ack.unwrap().opaque_id;
+    // The refusals name the row: item 2 is row 2 (PX4), 3 (ArduPilot).
+    let item2 = format!("item {}", f.row(2));
 
     // (what, the list, the MISSION_ACK result, a word of the STATUSTEXT)
     let mut gripper = good.clone();
@@ -284,7 +304,7 @@ fn refused_uploads_leave_the_previous_mission() {
             "DO_GRIPPER in a mission",
             numbered(gripper),
             MavMissionResult::MAV_MISSION_UNSUPPORTED,
-            "item 2",
+            item2.as_str(),
         ),
         (
             "a waypoint in MAV_FRAME_BODY_FRD",
@@ -296,7 +316,7 @@ fn refused_uploads_leave_the_previous_mission() {
             "a negative hold time",
             hold,
             MavMissionResult::MAV_MISSION_INVALID_PARAM1,
-            "item 2",
+            item2.as_str(),
         ),
         (
             "a NaN circle radius",
@@ -307,10 +327,10 @@ fn refused_uploads_leave_the_previous_mission() {
     ];
     let n_cases = cases.len();
     for (what, list, want, word) in cases {
-        let up = g.upload_mission(&list);
+        let up = f.upload(&mut g, &list);
         // The whole list is checked once it is in (atomic replace), so every
         // item is still asked for exactly once.
-        let all: Vec<u16> = (0..list.len() as u16).collect();
+        let all = f.rows(&(0..list.len() as u16).collect::<Vec<_>>());
         assert_eq!(up.requests, all, "{what}");
         assert_eq!(up.result(), Some(want), "{what}: {:?}", up.ack);
         assert_eq!(up.ack.as_ref().unwrap().opaque_id, 0, "{what}: no new plan");
@@ -320,7 +340,7 @@ fn refused_uploads_leave_the_previous_mission() {
             texts.last().is_some_and(|t| t.contains(word)),
             "{what}: the STATUSTEXT says why: {texts:?}"
         );
-        assert_mission_is(&mut g, &good, what);
+        assert_mission_is(f, &mut g, &good, what);
     }
     // Each refusal is a line in events.log with the result and the reason
     // (issue 16: the user can tell why afterwards too).
@@ -332,9 +352,9 @@ fn refused_uploads_leave_the_previous_mission() {
         .collect();
     assert_eq!(refused.len(), n_cases, "one line per refusal: {log}");
     for (line, (want, word)) in refused.iter().zip([
-        ("MAV_MISSION_UNSUPPORTED)", "item 2"),
+        ("MAV_MISSION_UNSUPPORTED)", item2.as_str()),
         ("MAV_MISSION_UNSUPPORTED_FRAME", "frame 12"),
-        ("MAV_MISSION_INVALID_PARAM1", "item 2"),
+        ("MAV_MISSION_INVALID_PARAM1", item2.as_str()),
         ("MAV_MISSION_INVALID_PARAM2", "radius"),
     ]) {
         assert!(line.contains(want) && line.contains(word), "{line}");
@@ -352,34 +372,37 @@ fn refused_uploads_leave_the_previous_mission() {
         _ => None,
     })
     .expect("MISSION_COUNT");
-    assert_eq!((c.count, c.opaque_id), (4, id));
+    assert_eq!((c.count, c.opaque_id), (f.row(4), id));
 }
 
-#[test]
-fn an_out_of_order_item_is_dropped_and_the_expected_one_re_requested() {
+fn an_out_of_order_item_is_dropped_and_the_expected_one_re_requested(f: Flavour) {
     // The spec: "If an item is received out-of-sequence the expected item
     // should be re-requested by the vehicle (the out-of-sequence item is
     // dropped)", and it is not an error. mission_proto.rs does exactly that
     // (and only gives up, INVALID_SEQUENCE, after 5 such re-requests).
-    let mut g = Gcs::start("mis-order", VehicleOpts::default());
+    let mut g = f.start("mis-order", "1");
     let items = waypoint_mission();
     let mut skipped = false;
-    let up = g.upload_mission_with(4, |seq| {
+    let up = f.upload_with(&mut g, 4, |seq| {
         if seq == 1 && !skipped {
             skipped = true;
             return Some(items[2].clone()); // seq 2 where 1 is expected
         }
         Some(items[usize::from(seq)].clone())
     });
-    assert_eq!(up.requests, [0, 1, 1, 2, 3], "item 1 re-requested once");
+    assert_eq!(
+        up.requests,
+        f.rows(&[0, 1, 1, 2, 3]),
+        "item 1 re-requested once"
+    );
     assert_eq!(up.result(), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
-    assert_mission_is(&mut g, &items, "after an out-of-order item");
+    assert_mission_is(f, &mut g, &items, "after an out-of-order item");
 }
 
-#[test]
-fn more_items_than_the_capacity_is_no_space() {
-    let mut g = Gcs::start("mis-space", VehicleOpts::default());
-    let up = g.upload_mission_with(1000, |_| None);
+fn more_items_than_the_capacity_is_no_space(f: Flavour) {
+    let mut g = f.start("mis-space", "1");
+    // 1000 rows (ArduPilot: home and 999 items).
+    let up = f.upload_with(&mut g, 1000 - f.first_row(), |_| None);
     assert_eq!(up.result(), Some(MavMissionResult::MAV_MISSION_NO_SPACE));
     assert!(
         up.requests.is_empty(),
@@ -394,9 +417,10 @@ fn more_items_than_the_capacity_is_no_space() {
         "{:?}",
         g.full_texts()
     );
-    // Exactly the capacity (256) fits: 255 waypoints and a landing.
+    // Exactly the capacity (256 rows) fits: 255 waypoints and a landing
+    // (ArduPilot: home takes a row, as AP_Mission counts it: 254).
     let e4 = |m: f32| (m * 1e4).round() as i32;
-    let mut list: Vec<_> = (0..255)
+    let mut list: Vec<_> = (0..255 - f.first_row())
         .map(|k| {
             let a = k as f32 * 0.1;
             item(
@@ -417,17 +441,16 @@ fn more_items_than_the_capacity_is_no_space() {
         0,
         0.0,
     ));
-    upload_ok(&mut g, &numbered(list));
+    upload_ok(f, &mut g, &numbered(list));
 }
 
-#[test]
-fn a_silent_upload_is_re_requested_then_cancelled() {
-    let mut g = Gcs::start("mis-timeout", VehicleOpts::default());
+fn a_silent_upload_is_re_requested_then_cancelled(f: Flavour) {
+    let mut g = f.start("mis-timeout", "1");
     let good = waypoint_mission();
-    upload_ok(&mut g, &good);
-    // MISSION_COUNT, then nothing.
+    upload_ok(f, &mut g, &good);
+    // MISSION_COUNT, then nothing (ArduPilot: the home row, then nothing).
     let t = Instant::now();
-    let up = g.upload_mission_with(3, |_| None);
+    let up = f.upload_with(&mut g, 3, |_| None);
     let took = t.elapsed().as_secs_f64();
     eprintln!(
         "timeout: requests {:?} at {:?} s; ack {:?} after {took:.2} s",
@@ -439,8 +462,13 @@ fn a_silent_upload_is_re_requested_then_cancelled() {
     // last. The spec: "If no response is received after a number of retries
     // then the client must cancel the operation"; a timeout is not an error,
     // so the cancel result, MAV_MISSION_OPERATION_CANCELLED.
-    assert_eq!(up.requests, [0; 6], "1 request + 5 retries of item 0");
-    for w in up.request_times_s.windows(2) {
+    assert_eq!(
+        up.requests,
+        f.rows(&[0; 6]),
+        "1 request + 5 retries of item 0"
+    );
+    let silent = &up.request_times_s[usize::from(f.first_row())..];
+    for w in silent.windows(2) {
         let dt = w[1] - w[0];
         assert!((dt - 1.5).abs() < 0.3, "retry interval {dt} s (1.5 s)");
     }
@@ -458,13 +486,13 @@ fn a_silent_upload_is_re_requested_then_cancelled() {
         "{:?}",
         g.full_texts()
     );
-    assert_mission_is(&mut g, &good, "after a timed-out upload");
+    assert_mission_is(f, &mut g, &good, "after a timed-out upload");
 }
 
-#[test]
-fn set_current_broadcasts_mission_current() {
-    let mut g = Gcs::start("mis-current", VehicleOpts::default());
-    upload_ok(&mut g, &waypoint_mission());
+fn set_current_broadcasts_mission_current(f: Flavour) {
+    let mut g = f.start("mis-current", "1");
+    upload_ok(f, &mut g, &waypoint_mission());
+    let two = f.row(2);
     let set = |g: &mut Gcs, seq: u16| {
         let s = g.system_id;
         g.send(&MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
@@ -473,14 +501,14 @@ fn set_current_broadcasts_mission_current() {
             target_component: 1,
         }));
     };
-    set(&mut g, 2);
+    set(&mut g, two);
     // The answer, not the 1 Hz stream: within 0.5 s.
     let c = next(&mut g, secs(0.5), |m| match m {
-        MavMessage::MISSION_CURRENT(c) if c.seq == 2 => Some(c.clone()),
+        MavMessage::MISSION_CURRENT(c) if c.seq == two => Some(c.clone()),
         _ => None,
     })
-    .expect("MISSION_CURRENT seq 2 right after MISSION_SET_CURRENT");
-    assert_eq!(c.total, 4);
+    .expect("MISSION_CURRENT item 2 right after MISSION_SET_CURRENT");
+    assert_eq!(c.total, f.row(4));
     // No item 9: a STATUSTEXT, and the current item stays 2.
     set(&mut g, 9);
     assert!(
@@ -493,8 +521,8 @@ fn set_current_broadcasts_mission_current() {
         _ => None,
     })
     .expect("MISSION_CURRENT");
-    assert_eq!(c.seq, 2, "unchanged by a bad MISSION_SET_CURRENT");
-    let back = g.download_mission().expect("download");
+    assert_eq!(c.seq, two, "unchanged by a bad MISSION_SET_CURRENT");
+    let back = f.download(&mut g).expect("download");
     let flags: Vec<u8> = back.iter().map(|i| i.current).collect();
     assert_eq!(flags, [0, 0, 1, 0], "the download marks item 2 current");
 }
@@ -502,26 +530,15 @@ fn set_current_broadcasts_mission_current() {
 // ------------------------------------------------------------------ flights
 
 /// What a flight produced: everything received from arming to the disarm.
-fn fly_mission(g: &mut Gcs, timeout: Duration) -> Vec<MavMessage> {
+fn fly_mission(f: Flavour, g: &mut Gcs, timeout: Duration) -> Vec<MavMessage> {
     let healthy = g.wait_for(secs(10.0), |m| {
         matches!(m, MavMessage::SYS_STATUS(s) if s
             .onboard_control_sensors_health
             .contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK))
     });
     assert!(healthy.is_some(), "no position estimate");
-    assert_eq!(
-        g.set_mode(4, 4),
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "AUTO.MISSION; texts {:?}",
-        g.full_texts()
-    );
     let from = g.rx.len();
-    assert_eq!(
-        g.arm(),
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "arm in AUTO.MISSION starts the mission; texts {:?}",
-        g.full_texts()
-    );
+    f.start_mission(g);
     let mut armed_seen = false;
     let done = g.wait_for(timeout, |m| match m {
         MavMessage::HEARTBEAT(h) => {
@@ -577,8 +594,10 @@ fn position_before(msgs: &[MavMessage], i: usize) -> LOCAL_POSITION_NED_DATA {
 
 /// MISSION_ITEM_REACHED in item order, each item that makes a leg once, and
 /// MISSION_CURRENT moving to each next item only after the one before was
-/// reached.
-fn check_progress(msgs: &[MavMessage], legs: &[u16]) {
+/// reached (`legs` numbered from 0; the vehicle says rows).
+fn check_progress(f: Flavour, msgs: &[MavMessage], legs: &[u16]) {
+    let legs: Vec<u16> = legs.iter().map(|&k| f.row(k)).collect();
+    let legs = &legs[..];
     let r = reached(msgs);
     let seqs: Vec<u16> = r.iter().map(|x| x.1).collect();
     assert_eq!(seqs, legs, "MISSION_ITEM_REACHED");
@@ -603,23 +622,16 @@ fn check_progress(msgs: &[MavMessage], legs: &[u16]) {
     }
 }
 
-#[test]
-fn a_waypoint_mission_flies_in_order_and_lands_at_the_last_waypoint() {
-    let mut g = Gcs::start(
-        "mis-fly-wp",
-        VehicleOpts {
-            speed: "4",
-            ..Default::default()
-        },
-    );
+fn a_waypoint_mission_flies_in_order_and_lands_at_the_last_waypoint(f: Flavour) {
+    let mut g = f.start("mis-fly-wp", "4");
     let items = waypoint_mission();
-    upload_ok(&mut g, &items);
-    let msgs = fly_mission(&mut g, secs(60.0));
-    check_progress(&msgs, &[0, 1, 2, 3]);
+    upload_ok(f, &mut g, &items);
+    let msgs = fly_mission(f, &mut g, secs(60.0));
+    check_progress(f, &msgs, &[0, 1, 2, 3]);
     // Each waypoint is reached within its acceptance radius (0 → 0.1 m).
     let r = reached(&msgs);
     for (i, seq) in &r {
-        let wp = match seq {
+        let wp = match seq - f.first_row() {
             1 => WP1,
             2 => WP2,
             _ => continue,
@@ -736,15 +748,14 @@ fn close(a: &serde_json::Value, b: &serde_json::Value, path: &str) -> Result<(),
     }
 }
 
-#[test]
-fn every_shipped_mission_round_trips_toml_items_upload_download_toml() {
-    let mut g = Gcs::start("mis-roundtrip", VehicleOpts::default());
+fn every_shipped_mission_round_trips_toml_items_upload_download_toml(f: Flavour) {
+    let mut g = f.start("mis-roundtrip", "1");
     for (name, text) in mission::shipped_missions() {
         let file = MissionFile::from_toml_str(text).expect("shipped mission");
         let items = mission::items::from_plan(&file);
         let wire: Vec<_> = items.iter().map(to_wire).collect();
-        upload_ok(&mut g, &wire);
-        let back = g.download_mission().expect("download");
+        upload_ok(f, &mut g, &wire);
+        let back = f.download(&mut g).expect("download");
         same_items(&wire, &back).unwrap_or_else(|e| panic!("{name}: {e}"));
         let items_back: Vec<Item> = back.iter().map(from_wire).collect();
         let again = mission::items::to_mission_file(&items_back, &vehicle_ctx(), name)
@@ -762,8 +773,7 @@ fn every_shipped_mission_round_trips_toml_items_upload_download_toml() {
     }
 }
 
-#[test]
-fn an_appendix_b_vertical_circle_flown_from_mission_items() {
+fn an_appendix_b_vertical_circle_flown_from_mission_items(f: Flavour) {
     let path = common::repo().join("mission/missions/appendix-b-vertical-circle.toml");
     let file = MissionFile::from_path(&path).expect("mission file");
     let items = mission::items::from_plan(&file);
@@ -780,29 +790,23 @@ fn an_appendix_b_vertical_circle_flown_from_mission_items() {
     let track = file.plan.track;
     let wire: Vec<_> = items.iter().map(to_wire).collect();
 
-    let mut g = Gcs::start(
-        "mis-fly-vcircle",
-        VehicleOpts {
-            speed: "4",
-            ..Default::default()
-        },
-    );
+    let mut g = f.start("mis-fly-vcircle", "4");
     for id in [
         LOCAL_POSITION_NED_DATA::ID,
         POSITION_TARGET_LOCAL_NED_DATA::ID,
     ] {
         assert_eq!(g.set_rate(id, 50.0), Some(MavResult::MAV_RESULT_ACCEPTED));
     }
-    upload_ok(&mut g, &wire);
-    let msgs = fly_mission(&mut g, secs(60.0));
-    check_progress(&msgs, &legs);
+    upload_ok(f, &mut g, &wire);
+    let msgs = fly_mission(f, &mut g, secs(60.0));
+    check_progress(f, &msgs, &legs);
 
     // When the track ended: MISSION_ITEM_REACHED(shape) goes out in the tick
     // the track leg ends, before that tick's telemetry, so the positions
     // around it bracket the end to one 20 ms telemetry period.
     let (i_end, _) = reached(&msgs)
         .into_iter()
-        .find(|r| r.1 == shape)
+        .find(|r| r.1 == f.row(shape))
         .expect("shape reached");
     let before = position_before(&msgs, i_end).time_boot_ms;
     let after = positions(&msgs[i_end..])[0].time_boot_ms;
@@ -880,8 +884,7 @@ fn an_appendix_b_vertical_circle_flown_from_mission_items() {
     assert!(last.z.abs() < 0.05, "on the floor: {last:?}");
 }
 
-#[test]
-fn the_current_item_is_the_same_in_mission_current_and_the_download() {
+fn the_current_item_is_the_same_in_mission_current_and_the_download(f: Flavour) {
     // A mission whose first item makes no leg (settings first, as every
     // mission file does): the vehicle starts it at the first item that flies
     // (the NAV_TAKEOFF) and says so in MISSION_CURRENT; a download must mark
@@ -892,20 +895,20 @@ fn the_current_item_is_the_same_in_mission_current_and_the_download() {
         .iter()
         .map(to_wire)
         .collect();
-    let mut g = Gcs::start("mis-cur-agree", VehicleOpts::default());
+    let mut g = f.start("mis-cur-agree", "1");
     for round in 1..=2 {
-        upload_ok(&mut g, &wire);
+        upload_ok(f, &mut g, &wire);
         g.pump(secs(0.2));
         let streamed = next(&mut g, secs(2.5), |m| match m {
             MavMessage::MISSION_CURRENT(c) => Some(c.seq),
             _ => None,
         })
         .expect("MISSION_CURRENT");
-        let back = g.download_mission().expect("download");
+        let back = f.download(&mut g).expect("download");
         let flagged: Vec<u16> = back
             .iter()
             .filter(|i| i.current != 0)
-            .map(|i| i.seq)
+            .map(|i| f.row(i.seq))
             .collect();
         eprintln!("upload {round}: MISSION_CURRENT {streamed}, download marks {flagged:?}");
         assert_eq!(

@@ -447,17 +447,52 @@ pub fn home_item(gcs: &Gcs, v: &Vehicle) -> MISSION_ITEM_INT_DATA {
     }
 }
 
-/// An uploaded ArduPilot list without its home row, renumbered from 0 (what
-/// the mission converter reads); the caller adds 1 to the item numbers.
-pub fn without_home(list: &[MISSION_ITEM_INT_DATA]) -> Vec<MISSION_ITEM_INT_DATA> {
+/// The items of an uploaded ArduPilot list (row 0 is home and skipped),
+/// numbered from 0 as the mission converter reads them. A refusal names the
+/// row, as ArduPilot's do: item k is row k + 1 (see [`row_error`]).
+pub fn items_after_home(
+    list: &[MISSION_ITEM_INT_DATA],
+    r: &FrameRef,
+) -> Result<Vec<mission::Item>, mission_frames::FrameError> {
     list.iter()
-        .skip(1)
         .enumerate()
-        .map(|(i, m)| MISSION_ITEM_INT_DATA {
-            seq: i as u16,
-            ..m.clone()
+        .skip(1)
+        .map(|(i, m)| {
+            if usize::from(m.seq) != i {
+                return Err((
+                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                    format!("item {i}: seq is {}", m.seq),
+                ));
+            }
+            let mut it = mission_frames::item_from_wire(m, r)?;
+            it.seq = (i - 1) as u16;
+            Ok(it)
         })
         .collect()
+}
+
+/// A converter refusal of [`items_after_home`]'s items, renumbered as rows.
+pub fn row_error(e: mission::items::ItemError) -> mission::items::ItemError {
+    use mission::items::ItemError as E;
+    match e {
+        E::Unsupported { seq, command } => E::Unsupported {
+            seq: seq.saturating_add(1),
+            command,
+        },
+        E::InvalidParam { seq, param, reason } => E::InvalidParam {
+            seq: seq.saturating_add(1),
+            param,
+            reason,
+        },
+        E::BadSequence { seq, reason } => E::BadSequence {
+            seq: seq.saturating_add(1),
+            reason,
+        },
+        E::NoSpace { count, max } => E::NoSpace {
+            count: count + 1,
+            max,
+        },
+    }
 }
 
 /// Outgoing messages in ArduPilot's dress: HEARTBEAT (autopilot, mode number,

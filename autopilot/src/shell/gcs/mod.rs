@@ -495,14 +495,13 @@ impl Gcs {
                         "Mission running: switch to LOITER before changing it".into(),
                     ));
                 }
-                let rows;
-                let (list_flown, first) = if ardupilot {
-                    rows = ardupilot::without_home(list);
-                    (&rows[..], 1)
+                // ArduPilot: row 0 is home, item k is row k + 1 (refusals
+                // name the row).
+                let (items, first) = if ardupilot {
+                    (ardupilot::items_after_home(list, &frames)?, 1)
                 } else {
-                    (list, 0)
+                    (mission_frames::items_from_wire(list, &frames)?, 0)
                 };
-                let items = mission_frames::items_from_wire(list_flown, &frames)?;
                 let ctx = mission::items::ItemContext {
                     home_m: home.into(),
                     takeoff_alt_m: extra.takeoff_alt_m,
@@ -510,6 +509,13 @@ impl Gcs {
                     max_items: usize::from(MISSION_CAPACITY),
                 };
                 let c = mission::items::to_sequence(&items, &ctx)
+                    .map_err(|e| {
+                        if ardupilot {
+                            ardupilot::row_error(e)
+                        } else {
+                            e
+                        }
+                    })
                     .map_err(|e| (mission_frames::mission_result(&e), e.to_string()))?;
                 // Every point it would fly inside the geofence, up front.
                 fence.check_sequence(&c.sequence).map_err(|(leg, why)| {
