@@ -4,6 +4,8 @@
 //! height above home, position targets held, a `guided` mission item, LAND
 //! to disarm; missions with seq 0 = home, AUTO refused without a take-off
 //! item and flown with one; parameters and the QB_* items as in PX4's.
+//! The generic suites (gcs_params, gcs_commands, gcs_telemetry,
+//! gcs_missions, gcs_offboard) also run in this flavour (`name::ardupilot`).
 
 #![allow(deprecated)] // SET_MODE, the `_INT` frames
 
@@ -477,40 +479,4 @@ fn qb_items_upload_and_download_as_in_px4() {
             b.seq
         );
     }
-}
-
-#[test]
-fn telemetry_streams_as_in_px4() {
-    use autopilot::shell::gcs::telemetry::DEFAULT_STREAMS;
-    use mavlink::Message;
-    let mut g = start("ap-telemetry", "2");
-    let got = g.pump(secs(5.0));
-    let stamps: Vec<u32> = got
-        .iter()
-        .filter(|m| matches!(m, MavMessage::ATTITUDE(_)))
-        .filter_map(common::time_boot_ms)
-        .collect();
-    let span_s = match (stamps.first(), stamps.last()) {
-        (Some(a), Some(b)) => f64::from(b - a) * 1e-3,
-        _ => panic!("no ATTITUDE"),
-    };
-    assert!(
-        span_s > 5.0,
-        "at --speed 2, 5 s of wall time is ~10 s simulated: {span_s}"
-    );
-    for &(id, hz) in DEFAULT_STREAMS {
-        let n = got.iter().filter(|m| m.message_id() == id).count();
-        // The default rate over the span, less one period at either end.
-        let want = (0.8 * hz * span_s - 1.0).floor().max(1.0) as usize;
-        assert!(
-            n >= want,
-            "message {id}: {n} in {span_s:.1} s, want >= {want}"
-        );
-    }
-    // CURRENT_MODE says the ArduCopter number too.
-    let cm = got.iter().rev().find_map(|m| match m {
-        MavMessage::CURRENT_MODE(c) => Some(c.custom_mode),
-        _ => None,
-    });
-    assert_eq!(cm, Some(LOITER));
 }

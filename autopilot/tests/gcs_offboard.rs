@@ -10,11 +10,21 @@
 //! and set-points computed, on the vehicle's own clock (the time_boot_ms of its
 //! telemetry, set to 50 Hz here: `Gcs::stream_sim`), so a simulation running
 //! behind real time on a busy machine changes nothing but the wall time.
+//!
+//! The same flights run in the ArduPilot flavour (`name::px4`,
+//! `name::ardupilot`: common/flavour.rs) where GUIDED has a counterpart:
+//! ArduCopter's GUIDED flies each position target (with its heading) and
+//! holds the last one, with no stream rule and no loss failsafe
+//! (ArduCopter/mode_guided.cpp); velocity- and acceleration-only targets and
+//! feed-forward are not flown here (docs/mavlink.md "Flavours"). The PX4
+//! stream rule (`offboard_is_refused_without_a_stream_and_below_2_hz`) has
+//! none and runs in PX4's only.
 
 #![allow(deprecated)] // MAV_FRAME_BODY_NED: superseded, still what PX4 and MAVSDK send
 
 mod common;
 
+use common::flavour::{both_flavours, copter, Flavour};
 use common::{type_mask, Gcs, Setpoint, VehicleOpts};
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
@@ -28,6 +38,23 @@ mod mode {
     pub const OFFBOARD: u32 = 6 << 16;
     pub const LOITER: u32 = (4 << 16) | (3 << 24);
     pub const LAND: u32 = (4 << 16) | (6 << 24);
+}
+
+both_flavours!(
+    position_set_point_then_a_feed_forward_ramp,
+    velocity_only_then_acceleration_only,
+    yaw_then_yaw_rate,
+    body_ned_moves_along_the_heading,
+    other_frames_are_ignored_with_one_statustext,
+    stream_loss_loiters_then_lands,
+);
+
+/// The mode set-points are flown in: PX4 OFFBOARD, ArduCopter GUIDED.
+fn offboard(f: Flavour) -> u32 {
+    match f {
+        Flavour::Px4 => mode::OFFBOARD,
+        Flavour::Ardupilot => copter::GUIDED,
+    }
 }
 
 /// Waits for a new STATUSTEXT containing `needle` (true if one came).
@@ -109,10 +136,11 @@ fn settled(msgs: &[MavMessage], last_s: f64) -> [f32; 3] {
 
 /// A vehicle hovering in OFFBOARD at its take-off point: take off
 /// (MIS_TAKEOFF_ALT, 1 m), stream a position hold there for 1 s, switch to
-/// OFFBOARD while the stream goes on. Returns the vehicle and the hold point
-/// (NED).
-fn hovering_in_offboard(name: &str) -> (Gcs, [f32; 3]) {
-    let mut g = Gcs::start(name, VehicleOpts::default());
+/// OFFBOARD while the stream goes on. ArduPilot: GUIDED, arm, take off to
+/// 1 m, the same hold stream for 1 s (GUIDED all along). Returns the vehicle
+/// and the hold point (NED).
+fn hovering_in_offboard(f: Flavour, name: &str) -> (Gcs, [f32; 3]) {
+    let mut g = f.start(name, "1");
     // Telemetry at 50 Hz of simulation time (the control rate is 500 Hz):
     // 20 ms resolution for the timings and averages below.
     for id in [
@@ -121,6 +149,16 @@ fn hovering_in_offboard(name: &str) -> (Gcs, [f32; 3]) {
         ATTITUDE_DATA::ID,
     ] {
         assert_eq!(g.set_rate(id, 50.0), Some(MavResult::MAV_RESULT_ACCEPTED));
+    }
+    if f == Flavour::Ardupilot {
+        assert!(g.wait_healthy(secs(10.0)), "no position estimate");
+        f.take_off(&mut g);
+        let p0 = ned(&g.local_position().expect("LOCAL_POSITION_NED"));
+        assert!((p0[2] + 1.0).abs() < 0.05, "hover at z {}", p0[2]);
+        let hold = Setpoint::position(p0);
+        let got = g.stream_sim(secs(1.5), HZ, |_| hold);
+        assert_eq!(modes(&got).last(), Some(&copter::GUIDED));
+        return (g, p0);
     }
     g.takeoff_and_hover(Duration::from_secs(20));
     let p0 = ned(&g.local_position().expect("LOCAL_POSITION_NED"));
@@ -156,13 +194,13 @@ fn hovering_in_offboard(name: &str) -> (Gcs, [f32; 3]) {
     (g, p0)
 }
 
-/// Every heartbeat in `msgs` says OFFBOARD (a segment shorter than the 1 s
-/// heartbeat period may have none; the next one would show a change).
-fn still_offboard(msgs: &[MavMessage], what: &str) {
+/// Every heartbeat in `msgs` says OFFBOARD (GUIDED) (a segment shorter than
+/// the 1 s heartbeat period may have none; the next one would show a change).
+fn still_offboard(f: Flavour, msgs: &[MavMessage], what: &str) {
     let m = modes(msgs);
     assert!(
-        m.iter().all(|&c| c == mode::OFFBOARD),
-        "{what}: left OFFBOARD (modes {m:#x?})"
+        m.iter().all(|&c| c == offboard(f)),
+        "{what}: left OFFBOARD / GUIDED (modes {m:#x?})"
     );
 }
 
@@ -210,16 +248,15 @@ fn offboard_is_refused_without_a_stream_and_below_2_hz() {
     assert_eq!(modes(&got).last(), Some(&mode::OFFBOARD));
 }
 
-#[test]
-fn position_set_point_then_a_feed_forward_ramp() {
-    let (mut g, p0) = hovering_in_offboard("ob-pos");
+fn position_set_point_then_a_feed_forward_ramp(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-pos");
     // Position only: a 0.5 m step North, held 6 s (the position loop settles
     // in about 2-3 s; the last second is averaged).
     // The take-off point is home, the origin: p0 = (0, 0, −1) within cm.
     assert!(p0[0].abs() < 0.05 && p0[1].abs() < 0.05, "hover at {p0:?}");
     let target = [0.5, 0.0, -1.0];
     let got = g.stream_sim(secs(6.0), HZ, |_| Setpoint::position(target));
-    still_offboard(&got, "position step");
+    still_offboard(f, &got, "position step");
     let end = settled(&got, 1.0);
     assert!(
         dist(end, target) < 0.05,
@@ -242,7 +279,19 @@ fn position_set_point_then_a_feed_forward_ramp() {
         sp
     };
     let got = g.stream_sim(secs(ramp_s), HZ, ramp);
-    still_offboard(&got, "ramp");
+    still_offboard(f, &got, "ramp");
+    if f == Flavour::Ardupilot {
+        // GUIDED flies each position (no feed-forward here): after the ramp
+        // it stands on the ramp's end.
+        let got = g.stream_sim(secs(3.0), HZ, |t| ramp(ramp_s + t));
+        let end = settled(&got, 0.5);
+        let want = ramp(ramp_s).pos;
+        assert!(
+            dist(end, want) < 0.05,
+            "ramp end {want:?}: vehicle at {end:?}"
+        );
+        return;
+    }
     // The reference as the vehicle flies it (POSITION_TARGET_LOCAL_NED, on
     // its clock): the set-points arrive with tens of ms of jitter against
     // simulation time, so the vehicle is judged against its own reference.
@@ -331,13 +380,26 @@ fn position_set_point_then_a_feed_forward_ramp() {
     );
 }
 
-#[test]
-fn velocity_only_then_acceleration_only() {
-    let (mut g, p0) = hovering_in_offboard("ob-vel");
+fn velocity_only_then_acceleration_only(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-vel");
+    if f == Flavour::Ardupilot {
+        // Velocity-only targets are not flown in GUIDED here: one STATUSTEXT
+        // for the stream, and the last position target held (5 cm).
+        let got = g.stream_sim(secs(2.0), HZ, |_| Setpoint::velocity([0.2, 0.0, 0.0]));
+        still_offboard(f, &got, "velocity");
+        let worst = positions(&got)
+            .iter()
+            .map(|p| dist(ned(p), p0))
+            .fold(0.0, f32::max);
+        assert!(worst < 0.05, "moved {worst} m on a velocity-only target");
+        let said = texts_with(&g, "only position targets");
+        assert_eq!(said.len(), 1, "{:?}", g.full_texts());
+        return;
+    }
     // Velocity only: vx 0.2 m/s for 2 s, vy = vz = 0 (hold the height), then
     // zero velocity (the integrated reference holds where it got to).
     let got = g.stream_sim(secs(2.0), HZ, |_| Setpoint::velocity([0.2, 0.0, 0.0]));
-    still_offboard(&got, "velocity");
+    still_offboard(f, &got, "velocity");
     let moving: Vec<f32> = positions(&got)
         .iter()
         .skip(positions(&got).len() / 2)
@@ -345,7 +407,7 @@ fn velocity_only_then_acceleration_only() {
         .collect();
     let mean_vx = moving.iter().sum::<f32>() / moving.len() as f32;
     let got = g.stream_sim(secs(2.5), HZ, |_| Setpoint::velocity([0.0; 3]));
-    still_offboard(&got, "zero velocity");
+    still_offboard(f, &got, "zero velocity");
     let p1 = settled(&got, 0.5);
     let d = [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]];
     eprintln!("velocity: moved {d:?}, vx in the second second {mean_vx}");
@@ -363,8 +425,8 @@ fn velocity_only_then_acceleration_only() {
     // reference ended.
     let got_a = g.stream_sim(secs(0.6), HZ, |_| Setpoint::acceleration([0.0, 0.5, 0.0]));
     let got_b = g.stream_sim(secs(0.6), HZ, |_| Setpoint::acceleration([0.0, -0.5, 0.0]));
-    still_offboard(&got_a, "acceleration");
-    still_offboard(&got_b, "deceleration");
+    still_offboard(f, &got_a, "acceleration");
+    still_offboard(f, &got_b, "deceleration");
     let refs = |msgs: &[MavMessage]| -> Vec<POSITION_TARGET_LOCAL_NED_DATA> {
         msgs.iter()
             .filter_map(|m| match m {
@@ -432,13 +494,12 @@ fn slope(pts: &[(f64, f64)]) -> f64 {
     num / den
 }
 
-#[test]
-fn yaw_then_yaw_rate() {
-    let (mut g, p0) = hovering_in_offboard("ob-yaw");
+fn yaw_then_yaw_rate(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-yaw");
     // Yaw 0.5 rad (NED: clockwise from North seen from above) at the hover
     // point; the heading loop settles well within 4 s.
     let got = g.stream_sim(secs(4.0), HZ, |_| Setpoint::position(p0).with_yaw(0.5));
-    still_offboard(&got, "yaw");
+    still_offboard(f, &got, "yaw");
     let y = yaws(&got);
     let t_end = y.last().unwrap().0;
     let tail: Vec<f64> = y
@@ -461,9 +522,12 @@ fn yaw_then_yaw_rate() {
         "position held while yawing"
     );
 
+    if f == Flavour::Ardupilot {
+        return; // GUIDED here takes a heading, not a yaw rate
+    }
     // Yaw rate only (yaw ignored): 0.3 rad/s for 3 s, at the hover point.
     let got = g.stream_sim(secs(3.0), HZ, |_| Setpoint::position(p0).with_yaw_rate(0.3));
-    still_offboard(&got, "yaw rate");
+    still_offboard(f, &got, "yaw rate");
     let y = yaws(&got);
     let (t0, t1) = (y[0].0, y.last().unwrap().0);
     // The middle of the turn (the first and last 0.5 s are the rate's
@@ -505,12 +569,16 @@ fn yaw_then_yaw_rate() {
     );
 }
 
-#[test]
-fn body_ned_moves_along_the_heading() {
-    let (mut g, p0) = hovering_in_offboard("ob-body");
+fn body_ned_moves_along_the_heading(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-body");
     let east = std::f32::consts::FRAC_PI_2;
-    // Face East (NED yaw +90°).
-    let got = g.stream_sim(secs(4.0), HZ, |_| Setpoint::position(p0).with_yaw(east));
+    // Face East (NED yaw +90°). GUIDED turns as a reposition does, at the
+    // transfer's limited yaw rate (about 0.3 rad/s): 7 s for the quarter turn.
+    let face_s = match f {
+        Flavour::Px4 => 4.0,
+        Flavour::Ardupilot => 7.0,
+    };
+    let got = g.stream_sim(secs(face_s), HZ, |_| Setpoint::position(p0).with_yaw(east));
     let y = yaws(&got);
     assert!(
         (y.last().unwrap().1 - f64::from(east)).abs() < 0.05,
@@ -518,12 +586,29 @@ fn body_ned_moves_along_the_heading() {
         y.last()
     );
     let body = MavFrame::MAV_FRAME_BODY_NED;
+    if f == Flavour::Ardupilot {
+        // One BODY_NED position target 0.5 m forward: flown (East, facing
+        // East) and held without a stream.
+        let p1 = settled(&got, 0.5);
+        g.send_setpoint(&Setpoint::position([0.5, 0.0, 0.0]).in_frame(body));
+        let got = g.pump(secs(5.0));
+        still_offboard(f, &got, "BODY_NED position");
+        let p2 = settled(&got, 0.5);
+        let d = [p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2]];
+        eprintln!("BODY_NED position (GUIDED): moved {d:?}");
+        assert!(
+            (d[1] - 0.5).abs() < 0.05,
+            "0.5 m forward is 0.5 m East: {d:?}"
+        );
+        assert!(d[0].abs() < 0.05 && d[2].abs() < 0.05, "{d:?}");
+        return;
+    }
 
     // BODY_NED velocity: 0.25 m/s forward for 2 s (= 0.5 m), then zero.
     let got = g.stream_sim(secs(2.0), HZ, |_| {
         Setpoint::velocity([0.25, 0.0, 0.0]).in_frame(body)
     });
-    still_offboard(&got, "BODY_NED velocity");
+    still_offboard(f, &got, "BODY_NED velocity");
     let got = g.stream_sim(secs(2.5), HZ, |_| {
         Setpoint::velocity([0.0; 3]).in_frame(body)
     });
@@ -548,7 +633,7 @@ fn body_ned_moves_along_the_heading() {
     let got = g.stream_sim(secs(4.0), HZ, |_| {
         Setpoint::velocity([0.0; 3]).in_frame(body)
     });
-    still_offboard(&got, "BODY_NED position");
+    still_offboard(f, &got, "BODY_NED position");
     let p2 = settled(&got, 0.5);
     let d = [p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2]];
     eprintln!("BODY_NED position: moved {d:?}");
@@ -567,9 +652,8 @@ fn body_ned_moves_along_the_heading() {
     );
 }
 
-#[test]
-fn other_frames_are_ignored_with_one_statustext() {
-    let (mut g, p0) = hovering_in_offboard("ob-frame");
+fn other_frames_are_ignored_with_one_statustext(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-frame");
     // The valid hold stream goes on; in between, set-points 1 m away in
     // MAV_FRAME_LOCAL_OFFSET_NED (PX4 takes it; this vehicle only
     // LOCAL_NED and BODY_NED), MAV_FRAME_LOCAL_ENU and MAV_FRAME_BODY_FRD.
@@ -588,7 +672,7 @@ fn other_frames_are_ignored_with_one_statustext() {
             Setpoint::position(p0)
         }
     });
-    still_offboard(&got, "mixed frames");
+    still_offboard(f, &got, "mixed frames");
     let worst = positions(&got)
         .iter()
         .map(|p| dist(ned(p), p0))
@@ -613,16 +697,20 @@ fn other_frames_are_ignored_with_one_statustext() {
     );
     assert!(texts[0].contains("frame 7"), "{}", texts[0]);
 
-    // Ignored means ignored: bad frames alone are no stream (the loss
-    // failsafe holds the position, and no more texts).
+    // Ignored means ignored: bad frames alone are no stream (PX4: the loss
+    // failsafe holds the position; GUIDED holds the last target), and no
+    // more texts.
     let got = g.stream_sim(secs(2.5), HZ, |_| {
         Setpoint::position(away).in_frame(MavFrame::MAV_FRAME_LOCAL_OFFSET_NED)
     });
-    assert!(
-        modes(&got).contains(&mode::LOITER),
-        "bad-frame set-points kept OFFBOARD alive: modes {:#x?}",
-        modes(&got)
-    );
+    match f {
+        Flavour::Px4 => assert!(
+            modes(&got).contains(&mode::LOITER),
+            "bad-frame set-points kept OFFBOARD alive: modes {:#x?}",
+            modes(&got)
+        ),
+        Flavour::Ardupilot => still_offboard(f, &got, "bad frames alone"),
+    }
     let worst = positions(&got)
         .iter()
         .map(|p| dist(ned(p), p0))
@@ -647,11 +735,26 @@ fn text_time(msgs: &[MavMessage], needle: &str) -> Option<(f64, f64)> {
     Some((before, after))
 }
 
-#[test]
-fn stream_loss_loiters_then_lands() {
-    let (mut g, p0) = hovering_in_offboard("ob-loss");
+fn stream_loss_loiters_then_lands(f: Flavour) {
+    let (mut g, p0) = hovering_in_offboard(f, "ob-loss");
     let hold = Setpoint::position(p0);
     g.stream_sim(secs(1.0), HZ, |_| hold);
+    if f == Flavour::Ardupilot {
+        // GUIDED has no stream: silence past PX4's COM_OF_LOSS_T +
+        // COM_OF_LAND_T (5.5 s) changes nothing: still GUIDED, armed, held
+        // within 5 cm, no loss text.
+        let got = g.pump(secs(7.0));
+        still_offboard(f, &got, "silence");
+        assert!(modes(&got).len() >= 5, "{:?}", modes(&got));
+        assert_eq!(g.armed(), Some(true));
+        let worst = positions(&got)
+            .iter()
+            .map(|p| dist(ned(p), p0))
+            .fold(0.0, f32::max);
+        assert!(worst < 0.05, "drifted {worst} m in GUIDED without a stream");
+        assert!(texts_with(&g, "lost").is_empty(), "{:?}", g.full_texts());
+        return;
+    }
     // The last set-point goes out right after an ATTITUDE arrives, so that
     // ATTITUDE's time_boot_ms is when the stream stopped (to the link's
     // sub-millisecond latency).

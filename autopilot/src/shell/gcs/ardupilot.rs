@@ -264,14 +264,16 @@ fn guided_target(
     if !v.commander.armed() || on_floor(v) {
         return Err("Position target ignored: not flying (take off first)".into());
     }
-    // A stream of the same target must not restart the transfer each time.
-    if gcs.guided_last == Some(pos_m) && v.commander.mode() == FlightMode::Loiter {
+    // A stream of the same target must not restart the transfer each time
+    // (the same point and heading: a new heading alone is a new target).
+    let target = (pos_m, yaw_rad.to_bits());
+    if gcs.guided_last == Some(target) && v.commander.mode() == FlightMode::Loiter {
         return Ok(());
     }
     v.commander
         .request(v.t_us, Request::Reposition { pos_m, yaw_rad }, v.healthy)
         .map_err(|e| e.text().to_string())?;
-    gcs.guided_last = Some(pos_m);
+    gcs.guided_last = Some(target);
     Ok(())
 }
 

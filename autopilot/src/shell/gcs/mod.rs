@@ -104,8 +104,9 @@ pub struct Gcs {
     flavour: crate::flavour::Flavour,
     /// ArduPilot flavour: the ArduCopter mode selected and shown.
     copter: crate::flavour::CopterModeState,
-    /// ArduPilot flavour: the last GUIDED position target flown (world, m).
-    guided_last: Option<[f64; 3]>,
+    /// ArduPilot flavour: the last GUIDED position target flown (world, m)
+    /// and its heading's bits (a new heading at the same point is a new target).
+    guided_last: Option<([f64; 3], u64)>,
 }
 
 fn severity(s: Severity) -> MavSeverity {
