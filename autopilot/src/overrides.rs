@@ -17,19 +17,32 @@ pub fn apply(cfg: &Config, overrides: &[(String, Value)]) -> Result<Config, Conf
         Value::try_from(cfg).map_err(|e| ConfigError::Invalid(format!("configuration: {e}")))?;
     let mut out = cfg.clone();
     for (key, value) in overrides {
-        set(&mut root, key, value.clone())?;
+        let added = set(&mut root, key, value.clone())?;
         // Re-read after each override, so an error names the key that caused it.
         let text = toml::to_string(&root).map_err(|e| ConfigError::Invalid(e.to_string()))?;
         out = toml::from_str(&text).map_err(|e: toml::de::Error| {
-            ConfigError::Invalid(format!("{key}: {}", e.message().trim()))
+            let msg = e.message().trim();
+            match &added {
+                Some(known) if msg.contains("unknown field") => {
+                    let part = key.rsplit('.').next().unwrap_or(key);
+                    ConfigError::Invalid(format!(
+                        "{key}: unknown key '{part}' (known here: {known})"
+                    ))
+                }
+                _ => ConfigError::Invalid(format!("{key}: {msg}")),
+            }
         })?;
     }
     out.validate()?;
     Ok(out)
 }
 
-/// Sets one dotted key inside `root`.
-fn set(root: &mut Value, key: &str, value: Value) -> Result<(), ConfigError> {
+/// Sets one dotted key inside `root`. A last part absent from its table (an
+/// optional key such as `sim.faults.mocap_dropout_start_s`, which the printed
+/// configuration omits while it is unset) is added as given; the re-read then
+/// accepts it only if the configuration has that field. Returns the keys that
+/// table had before, for that error, when the key was added.
+fn set(root: &mut Value, key: &str, value: Value) -> Result<Option<String>, ConfigError> {
     let bad = |why: String| ConfigError::Invalid(format!("{key}: {why}"));
     if key.is_empty() || key.split('.').any(str::is_empty) {
         return Err(bad("not a dotted key (e.g. sim.vehicle.mass_kg)".into()));
@@ -41,16 +54,24 @@ fn set(root: &mut Value, key: &str, value: Value) -> Result<(), ConfigError> {
             .as_table_mut()
             .ok_or_else(|| bad(format!("'{part}' is inside a value, not a table")))?;
         let known = table.keys().cloned().collect::<Vec<_>>().join(", ");
+        let last = parts.peek().is_none();
+        if last && !table.contains_key(part) {
+            if matches!(value, Value::Float(f) if !f.is_finite()) {
+                return Err(bad("must be a finite number".into()));
+            }
+            table.insert(part.to_string(), value);
+            return Ok(Some(known));
+        }
         let child = table
             .get_mut(part)
             .ok_or_else(|| bad(format!("unknown key '{part}' (known here: {known})")))?;
-        if parts.peek().is_none() {
+        if last {
             *child = coerce(child, value).map_err(bad)?;
-            return Ok(());
+            return Ok(None);
         }
         node = child;
     }
-    Ok(())
+    Ok(None)
 }
 
 /// `new` in the type of `old`: integers become floats where a float is
@@ -114,6 +135,26 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.autopilot.controller.to_string(), "rgtc");
+    }
+
+    #[test]
+    fn an_optional_key_the_printed_configuration_omits_can_be_set() {
+        let base = Config::default();
+        assert_eq!(base.sim.faults.mocap_dropout_start_s, None);
+        for v in [Value::Float(12.0), Value::Integer(12)] {
+            let c = apply(&base, &ov("sim.faults.mocap_dropout_start_s", v)).unwrap();
+            assert_eq!(c.sim.faults.mocap_dropout_start_s, Some(12.0));
+        }
+        for (v, says) in [
+            (Value::String("soon".into()), "mocap_dropout_start_s"),
+            (Value::Float(f64::INFINITY), "finite"),
+            (Value::Float(-1.0), "mocap_dropout_start_s"),
+        ] {
+            let e = apply(&base, &ov("sim.faults.mocap_dropout_start_s", v))
+                .expect_err("bad")
+                .to_string();
+            assert!(e.contains(says), "{e}");
+        }
     }
 
     #[test]
