@@ -24,7 +24,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import config_toml
-from .campaign import flat_row, read_rows, safe, success
+from .campaign import DERIVED, flat_row, read_rows, safe, success
 
 #: The success rate under which a bin counts as failing (the boundary).
 FAIL_BELOW = 0.9
@@ -178,7 +178,10 @@ def write_report(out_dir: Path, figures: Optional[Path] = None, worst: int = 5,
     md.append("")
     boundary_lines: List[str] = []
     for axis in axes:
-        vals = {r["id"]: r["sample"].get(axis) for r in rows}
+        # The nominal flight of a one-at-a-time spec (an empty sample) counts at a derived
+        # axis's nominal value (mass_scale 1, rotor_tilt_deg 0, ...).
+        nominal = DERIVED.get(axis, (None, None))[1]
+        vals = {r["id"]: r["sample"].get(axis, nominal if not r["sample"] else None) for r in rows}
         present = [v for v in vals.values() if v is not None]
         if not present:
             continue
@@ -217,7 +220,8 @@ def write_report(out_dir: Path, figures: Optional[Path] = None, worst: int = 5,
            f"A bin fails when fewer than {FAIL_BELOW:.0%} of its flights succeed.", ""] + boundary_lines + [""]
     replay_dir = out_dir / "replay"
     md += ["## Worst flights", "",
-           "Failures first (no crash before a crash), then by tracking RMS. Each replays "
+           "Flights that did not fly safely first (not completed, crashed or back on the floor), "
+           "then those that landed more than 5 cm off, each group by tracking RMS. Each replays "
            "exactly: in Python, or with the CLI and the configuration file written beside "
            "this report (`replay/ID.toml`, the effective configuration of its overrides; run "
            "the CLI from the repository root).", ""]

@@ -254,6 +254,8 @@ def test_sigint_mid_campaign_loses_no_finished_row_and_resume_completes_it(tmp_p
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert "--resume" in err
+    # The live progress line: done of total, flights/s (tqdm's rate), failures so far.
+    assert "/40 [" in err and "flight/s" in err and "failed=" in err, err
     kept = campaign.read_rows(rows_path)
     assert 6 <= len(kept) < 40, len(kept)  # stopped early, with every row it had finished
     assert rows_path.read_text().endswith("\n")
