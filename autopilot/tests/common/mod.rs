@@ -742,10 +742,23 @@ impl Gcs {
             rx: Vec::new(),
             system_id: 1 + opts.instance as u8,
         };
-        g.wait_for(Duration::from_secs(20), |m| {
+        if g.wait_for(Duration::from_secs(20), |m| {
             matches!(m, MavMessage::HEARTBEAT(_))
         })
-        .expect("first heartbeat");
+        .is_none()
+        {
+            // Say why: the vehicle's exit status and stderr (a port in use,
+            // a bad option) or that it is still running (a starved machine).
+            let running = g
+                .child
+                .as_mut()
+                .is_some_and(|c| matches!(c.try_wait(), Ok(None)));
+            let (code, err) = g.stop();
+            panic!(
+                "no first heartbeat within 20 s (vehicle {}; exit {code:?}); stderr:\n{err}",
+                if running { "still running" } else { "exited" }
+            );
+        }
         g
     }
 

@@ -147,22 +147,41 @@ fn located(e: serde_json::Error) -> FormatError {
 /// Reads a `.plan` file (see the module docs).
 pub fn read(text: &str) -> Result<FileMission, FormatError> {
     let f: PlanFile = serde_json::from_str(text).map_err(located)?;
-    let at_start = |what: String| FormatError {
-        line: 1,
-        column: 1,
-        what,
+    // Where a key of the parsed file is (serde_json keeps no positions once
+    // it has parsed): `"fileType"` and `"plannedHomePosition"` occur once; the
+    // top-level `"version"` is the last one (each section has its own before
+    // it, as QGroundControl writes them). (1, 1) if the text does not have it.
+    let at_key = |key: &str, last: bool, what: String| {
+        let needle = format!("\"{key}\"");
+        let at = if last {
+            text.rfind(&needle)
+        } else {
+            text.find(&needle)
+        };
+        let (line, column) = at.map_or((1, 1), |i| {
+            let before = &text[..i];
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            (line, column)
+        });
+        FormatError { line, column, what }
     };
     if f.file_type != "Plan" {
-        return Err(at_start(format!(
-            "fileType '{}': expected 'Plan'",
-            f.file_type
-        )));
+        return Err(at_key(
+            "fileType",
+            false,
+            format!("fileType '{}': expected 'Plan'", f.file_type),
+        ));
     }
     if f.version != 1 {
-        return Err(at_start(format!("version {}: expected 1", f.version)));
+        return Err(at_key(
+            "version",
+            true,
+            format!("version {}: expected 1", f.version),
+        ));
     }
     let home = f.mission.planned_home_position;
-    check_home(&home, |_| (1, 1))?;
+    check_home(&home, |_| (1, 1)).map_err(|e| at_key("plannedHomePosition", false, e.what))?;
     Ok(FileMission {
         home,
         rows: f.mission.items.into_iter().map(|s| s.0).collect(),
@@ -218,6 +237,9 @@ mod tests {
         let good = write(&sample());
         let e = read(&good.replacen("\"Plan\"", "\"Mission\"", 1)).expect_err("type");
         assert!(e.what.contains("fileType"), "{e}");
+        let at = good.find("\"fileType\"").expect("fileType");
+        assert_eq!(e.line, good[..at].matches('\n').count() + 1, "{e}");
+        assert!(e.column > 1, "the key's column: {e}");
         let e = read(&good.replacen("\"command\": 22", "\"command\": 999", 1)).expect_err("cmd");
         assert!(e.what.contains("unknown command 999"), "{e}");
         assert!(e.line > 10, "the item's line: {e}");
