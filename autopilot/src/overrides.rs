@@ -15,6 +15,21 @@ use toml::Value;
 pub fn apply(cfg: &Config, overrides: &[(String, Value)]) -> Result<Config, ConfigError> {
     let mut root =
         Value::try_from(cfg).map_err(|e| ConfigError::Invalid(format!("configuration: {e}")))?;
+    // Every override set, then one re-read: a campaign flight sets ten or more keys, and a
+    // re-read per key cost more than a third of the flight. Only when that read fails are
+    // they applied again one by one, so the error names the key that caused it.
+    let mut all = root.clone();
+    let set_all = overrides
+        .iter()
+        .try_for_each(|(key, value)| set(&mut all, key, value.clone()).map(drop));
+    if set_all.is_ok() {
+        if let Ok(text) = toml::to_string(&all) {
+            if let Ok(out) = toml::from_str::<Config>(&text) {
+                out.validate()?;
+                return Ok(out);
+            }
+        }
+    }
     let mut out = cfg.clone();
     for (key, value) in overrides {
         let added = set(&mut root, key, value.clone())?;
@@ -135,6 +150,42 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.autopilot.controller.to_string(), "rgtc");
+    }
+
+    #[test]
+    fn many_overrides_at_once_equal_one_by_one_and_a_bad_one_is_named() {
+        let base = Config::default();
+        let list = vec![
+            ("sim.actual.true_mass_kg".to_string(), Value::Float(1.6)),
+            (
+                "sim.sensors.gyro_var_rad2ps2".to_string(),
+                Value::Float(0.02),
+            ),
+            (
+                "sim.faults.mocap_dropout_start_s".to_string(),
+                Value::Integer(3),
+            ),
+            ("autopilot.lars.x.k1".to_string(), Value::Float(2.5)),
+        ];
+        let mut one_by_one = base.clone();
+        for kv in &list {
+            one_by_one = apply(&one_by_one, std::slice::from_ref(kv)).unwrap();
+        }
+        assert_eq!(apply(&base, &list).unwrap(), one_by_one);
+        let mut bad = list.clone();
+        bad.insert(
+            2,
+            ("sim.actual.true_mass_kg".to_string(), Value::Float(-1.0)),
+        );
+        let e = apply(&base, &bad).expect_err("negative mass").to_string();
+        assert!(e.contains("true_mass_kg"), "{e}");
+        let mut bad = list;
+        bad.push((
+            "sim.faults.mocap_dropout_start_s".to_string(),
+            Value::Boolean(true),
+        ));
+        let e = apply(&base, &bad).expect_err("a bool start").to_string();
+        assert!(e.starts_with("sim.faults.mocap_dropout_start_s"), "{e}");
     }
 
     #[test]

@@ -38,10 +38,11 @@ def _flights(mission: str, n: int) -> List[Dict[str, Any]]:
              "sample": {}, "overrides": {}} for i in range(n)]
 
 
-def bench(mission: str, n: int, workers: List[int], with_ray: bool, autopilot: Optional[Path]) -> Dict[str, Any]:
+def bench(mission: str, n: int, workers: List[int], with_ray: bool, autopilot: Optional[Path],
+          rounds: int = 3) -> Dict[str, Any]:
     from .campaign import _run_local, _run_ray
 
-    out: Dict[str, Any] = {"mission": mission, "flights": n, "loadavg_start": os.getloadavg()}
+    out: Dict[str, Any] = {"mission": mission, "flights": n, "rounds": rounds, "loadavg_start": os.getloadavg()}
     exe = autopilot or Path(__file__).resolve().parents[2] / "target" / "release" / "autopilot"
     if not exe.exists():
         exe = Path("target/release/autopilot")
@@ -70,32 +71,46 @@ def bench(mission: str, n: int, workers: List[int], with_ray: bool, autopilot: O
     if "cli_wall_median_s" in out:
         out["package_speed_vs_cli"] = out["cli_wall_median_s"] / out["package_call_median_s"]
     out["real_time_factor_per_core"] = sim / out["package_call_median_s"]
+    # Throughput: local and Ray alternate in each round, so a change of load on a shared
+    # machine hits both alike; the figures are medians over the rounds, and the Ray/local
+    # ratio is the median of the per-round ratios. Ray's start-up is timed apart.
     for w in workers:
-        sink = _NullSink()
-        t = time.perf_counter()
-        _run_local(_flights(mission, n), w, sink)  # type: ignore[arg-type]
-        dt = time.perf_counter() - t
-        out[f"local_{w}_flights_per_s"] = n / dt
-    if with_ray:
-        import ray
+        ray = None
+        if with_ray:
+            import ray as ray_mod
 
-        for w in workers:
+            ray = ray_mod
             t = time.perf_counter()
             ray.init(num_cpus=w, include_dashboard=False, log_to_driver=False)
             out[f"ray_{w}_init_s"] = time.perf_counter() - t
-            try:
-                _run_ray(_flights(mission, min(n, 2 * w)), "local", w, 1, _NullSink())  # type: ignore[arg-type]
+        try:
+            if ray is not None:  # start the workers (each imports qball once)
+                _run_ray(_flights(mission, 2 * w), "local", w, 1, _NullSink())  # type: ignore[arg-type]
+            loc, rr, inner_l, inner_r = [], [], [], []
+            for _ in range(rounds):
                 sink = _NullSink()
                 t = time.perf_counter()
-                _run_ray(_flights(mission, n), "local", w, None, sink)  # type: ignore[arg-type]
-                out[f"ray_{w}_flights_per_s"] = n / (time.perf_counter() - t)
-            finally:
+                _run_local(_flights(mission, n), w, sink)  # type: ignore[arg-type]
+                loc.append(n / (time.perf_counter() - t))
+                inner_l.append(statistics.median(r["wall_time_s"] for r in sink.rows))
+                if ray is not None:
+                    sink = _NullSink()
+                    t = time.perf_counter()
+                    _run_ray(_flights(mission, n), "local", w, None, sink)  # type: ignore[arg-type]
+                    rr.append(n / (time.perf_counter() - t))
+                    inner_r.append(statistics.median(r["wall_time_s"] for r in sink.rows))
+            out[f"local_{w}_flights_per_s"] = statistics.median(loc)
+            out[f"local_{w}_flight_median_s"] = statistics.median(inner_l)
+            if rr:
+                out[f"ray_{w}_flights_per_s"] = statistics.median(rr)
+                out[f"ray_{w}_flight_median_s"] = statistics.median(inner_r)
+                out[f"ray_{w}_vs_local"] = statistics.median(a / b for a, b in zip(rr, loc))
+        finally:
+            if ray is not None:
                 ray.shutdown()
     out["loadavg_end"] = os.getloadavg()
     if len(workers) >= 2:
         out["local_scaling"] = out[f"local_{workers[-1]}_flights_per_s"] / out[f"local_{workers[0]}_flights_per_s"]
-    for w in workers if with_ray else []:
-        out[f"ray_{w}_vs_local"] = out[f"ray_{w}_flights_per_s"] / out[f"local_{w}_flights_per_s"]
     for k, v in out.items():
         print(f"{k:32s} {v:.4g}" if isinstance(v, float) else f"{k:32s} {v}")
     return out

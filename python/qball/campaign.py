@@ -53,7 +53,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional
 
 import numpy as np
 
-from . import ConfigError, MissionError, config, fly
+from . import ConfigError, MissionError, config, config_toml, fly
 
 try:
     import tomllib
@@ -379,8 +379,8 @@ def flights(spec: Spec) -> List[Dict[str, Any]]:
     out = []
     for p_i, point in enumerate(_points(spec)):
         ov = _overrides(spec, point, defaults)
-        try:
-            config(ov)
+        try:  # the configuration's own checks (the TOML it gives back is not needed)
+            config_toml(ov)
         except ConfigError as e:
             raise SpecError(f"point {p_i} {json.dumps(point)}: {e}") from None
         for m in spec.missions:
@@ -648,6 +648,7 @@ def main(argv: Optional[Iterable[str]] = None) -> int:
     b.add_argument("--flights", type=int, default=200)
     b.add_argument("--workers", default="1,2")
     b.add_argument("--ray", action="store_true", help="also through a local Ray instance")
+    b.add_argument("--rounds", type=int, default=3, help="local and Ray runs alternate this many times")
     b.add_argument("--autopilot", type=Path, default=None,
                    help="the autopilot binary for the fly-inprocess figure (default: target/release/autopilot)")
     a = ap.parse_args(list(argv) if argv is not None else None)
@@ -661,7 +662,7 @@ def main(argv: Optional[Iterable[str]] = None) -> int:
         if a.cmd == "bench":
             from .bench import bench
 
-            bench(a.mission, a.flights, [int(w) for w in a.workers.split(",")], a.ray, a.autopilot)
+            bench(a.mission, a.flights, [int(w) for w in a.workers.split(",")], a.ray, a.autopilot, a.rounds)
             return 0
         spec = parse_spec(a.spec.read_text(encoding="utf-8"))
         if a.cmd == "flights":
