@@ -40,7 +40,7 @@ def _flights(mission: str, n: int) -> List[Dict[str, Any]]:
 
 def bench(mission: str, n: int, workers: List[int], with_ray: bool, autopilot: Optional[Path],
           rounds: int = 3) -> Dict[str, Any]:
-    from .campaign import _run_local, _run_ray
+    from .campaign import RAY_NICENESS_ENV, _run_local, _run_ray
 
     out: Dict[str, Any] = {"mission": mission, "flights": n, "rounds": rounds, "loadavg_start": os.getloadavg()}
     exe = autopilot or Path(__file__).resolve().parents[2] / "target" / "release" / "autopilot"
@@ -80,6 +80,7 @@ def bench(mission: str, n: int, workers: List[int], with_ray: bool, autopilot: O
             import ray as ray_mod
 
             ray = ray_mod
+            os.environ.setdefault(RAY_NICENESS_ENV, "0")  # as the local threads (see _run_ray)
             t = time.perf_counter()
             ray.init(num_cpus=w, include_dashboard=False, log_to_driver=False)
             out[f"ray_{w}_init_s"] = time.perf_counter() - t

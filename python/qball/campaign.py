@@ -513,6 +513,10 @@ def _run_local(todo: List[Dict[str, Any]], workers: int, sink: _RowSink) -> None
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: Ray's worker niceness (default 15), set to 0 for a local instance the runner starts.
+RAY_NICENESS_ENV = "RAY_worker_niceness"
+
+
 def _run_ray(todo: List[Dict[str, Any]], address: str, workers: Optional[int], shard: Optional[int],
              sink: _RowSink) -> None:
     try:
@@ -523,6 +527,9 @@ def _run_ray(todo: List[Dict[str, Any]], address: str, workers: Optional[int], s
     if not ray.is_initialized():
         kw = dict(include_dashboard=False, log_to_driver=False)
         if address == "local":
+            # Ray starts its workers at nice 15, below everything else on the machine; the
+            # local instance runs them at 0, as the thread pool's threads run.
+            os.environ.setdefault(RAY_NICENESS_ENV, "0")
             ray.init(num_cpus=workers, **kw)
         else:
             ray.init(address=address, **kw)
