@@ -66,3 +66,44 @@ def test_ray_resumes_a_local_run(tmp_path, local_ray):
     resumed = campaign.read_rows(rows_path)
     assert len(resumed) == len(full) == 24
     assert _strip(resumed) == _strip(full)
+
+
+def test_a_killed_ray_worker_loses_no_row(tmp_path, local_ray):
+    """SIGKILL one of the two Ray workers mid-campaign: Ray flies its shard again and the
+    rows are the local run's, none missing, none twice."""
+    import os
+    import signal
+    import threading
+    import time
+
+    spec = campaign.parse_spec(SPEC.replace("samples = 3", "samples = 6"))
+    local = campaign.read_rows(campaign.run(spec, tmp_path / "local", workers=2, progress=False))
+
+    @ray.remote(num_cpus=1)
+    def pid():
+        time.sleep(0.5)  # hold the CPU, so the two calls land on the two workers
+        return os.getpid()
+
+    pids = set(ray.get([pid.remote(), pid.remote()]))
+    out = tmp_path / "ray"
+    rows_path = out / "rows.jsonl"
+    done = {}
+    t = threading.Thread(target=lambda: done.update(
+        path=campaign.run(spec, out, progress=False, ray_address="local", shard=4)))
+    t.start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (rows_path.exists() and rows_path.read_text().count("\n") >= 4):
+        time.sleep(0.02)
+    killed = 0
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGKILL)
+            killed += 1
+            break
+        except ProcessLookupError:
+            continue
+    t.join(timeout=300)
+    assert killed == 1 and "path" in done
+    on_ray = campaign.read_rows(rows_path)
+    assert len(on_ray) == len(local) == 48
+    assert _strip(on_ray) == _strip(local)
