@@ -151,6 +151,20 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// Selects `profile`: its home (PX4_HOME_* from `env` for `px4-sitl`,
+    /// errors naming the variable) and the behaviour the profile selects.
+    pub fn apply_profile(
+        &mut self,
+        profile: crate::profile::Profile,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<(), String> {
+        if let Some(home) = profile.home(env)? {
+            self.gcs.origin = home;
+        }
+        self.profile = profile;
+        Ok(())
+    }
+
     /// Parses and validates a TOML text.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
@@ -216,6 +230,27 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn profiles_set_home_and_round_trip() {
+        use crate::profile::{Profile, PX4_HOME};
+        let mut cfg = Config::default();
+        cfg.apply_profile(Profile::Lab, |_| None).unwrap();
+        assert_eq!(cfg, Config::default(), "the lab changes nothing");
+        cfg.apply_profile(Profile::Px4Sitl, |_| None).unwrap();
+        assert_eq!(cfg.gcs.origin, PX4_HOME);
+        assert_eq!(cfg.profile, Profile::Px4Sitl);
+        assert!(cfg.validate().is_ok());
+        let back = Config::from_toml_str(&cfg.to_toml()).unwrap();
+        assert_eq!(back.profile, Profile::Px4Sitl);
+        let bad = |k: &str| (k == "PX4_HOME_LON").then(|| "east".to_string());
+        let mut c2 = Config::default();
+        assert!(c2
+            .apply_profile(Profile::Px4Sitl, bad)
+            .unwrap_err()
+            .contains("PX4_HOME_LON"));
+        assert_eq!(c2, Config::default(), "a refused profile changes nothing");
+    }
 
     #[test]
     fn defaults_round_trip_through_toml() {

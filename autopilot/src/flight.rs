@@ -1,26 +1,24 @@
-//! Flying a mission file: the Appendix B commander and the flight report,
-//! shared by the in-process runner and the two-process MAVLink flight.
+//! Flying a mission file, and the flight report, shared by the in-process
+//! runner and the two-process MAVLink flight.
 //!
-//! [`Flight`] turns the estimate into set-points (through `mission::MissionRunner`),
-//! detects the floor, and says when the integrators must be held. [`Recorder`]
+//! [`Flight`] hands the file's mission to the ground-station [`Commander`]
+//! and reads back each tick's set-point, phase, motor state and integrator
+//! hold: one state machine for every route. [`Recorder`]
 //! turns (time, phase, set-point, ground truth) rows into per-phase errors and the
 //! touchdown distance from the predicted landing point.
 
+use crate::analysis::stats::{ErrorStats, ErrorSummary};
+use crate::commander::{Commander, CommanderConfig, MissionPlan, MissionState, Refusal, Request};
 use crate::control::VehicleState;
-use crate::sim::stats::{ErrorStats, ErrorSummary};
-use mission::{FlatOutput, MissionFile, MissionRunner, Phase, VehicleObs};
+use crate::modes::FlightMode;
+use mission::items::ItemContext;
+use mission::{FlatOutput, Mission, Phase, Sequence, SequenceRunner};
 use qball::{Mat3, Vec3};
 use serde::Serialize;
 
-/// The phase as a number for logs: 0 take-off, 1 transfer, 2 track, 3 land, 4 done.
+/// A mission phase's log code ([`crate::phase::FlightPhase::code`]).
 pub fn phase_code(p: Phase) -> f64 {
-    match p {
-        Phase::Takeoff => 0.0,
-        Phase::Transfer => 1.0,
-        Phase::Track => 2.0,
-        Phase::Land => 3.0,
-        Phase::Done => 4.0,
-    }
+    f64::from(crate::phase::FlightPhase::from(p).code())
 }
 
 /// Why a flight could not start.
@@ -30,63 +28,7 @@ pub enum FlightError {
     Plan(String),
 }
 
-/// Land detector: near the floor, slow vertically, for a dwell time. Shared by
-/// the mission commander here and the ground-station commander.
-#[derive(Debug, Clone, Copy)]
-pub struct LandDetector {
-    ground_z_m: f64,
-    height_m: f64,
-    since_us: Option<u64>,
-}
-
-impl LandDetector {
-    /// A detector for a floor at world height `ground_z_m`.
-    pub fn new(ground_z_m: f64) -> Self {
-        Self::with_height(ground_z_m, Self::HEIGHT_M)
-    }
-
-    /// A detector that needs the vehicle within `height_m` of the floor.
-    pub fn with_height(ground_z_m: f64, height_m: f64) -> Self {
-        Self {
-            ground_z_m,
-            height_m,
-            since_us: None,
-        }
-    }
-
-    /// Height of the floor, m (world z).
-    pub fn ground_z_m(&self) -> f64 {
-        self.ground_z_m
-    }
-
-    /// Within 3 cm of the floor and slower than 0.25 m/s vertically for 0.3 s.
-    /// Choices: far outside the motion capture's 1 mm noise and the fused velocity's
-    /// ~1 cm/s, far inside a hover 10 cm up.
-    const HEIGHT_M: f64 = 0.03;
-    /// The mission commander's height band, m: 6 mm. Its landing ends on a
-    /// set-point on the floor with motion capture, so the vehicle gets there;
-    /// cutting the motors 2-3 cm up (the 3 cm band) dropped it at 0.5-0.55 m/s
-    /// (measured once the fall was flown to the floor, issue 12), from 6 mm at
-    /// most 0.34 m/s and 0.19-0.22 m/s as flown.
-    pub const MISSION_HEIGHT_M: f64 = 0.006;
-    const SPEED_MPS: f64 = 0.25;
-    const DWELL_US: u64 = 300_000;
-    /// Height above the floor that counts as airborne (integrators enabled), m.
-    pub const AIRBORNE_M: f64 = 0.05;
-
-    /// True once the vehicle has been on the floor for the dwell time.
-    pub fn update(&mut self, t_us: u64, pos: &Vec3, vel: &Vec3) -> bool {
-        if pos.z - self.ground_z_m < self.height_m && vel.z.abs() < Self::SPEED_MPS {
-            let since = *self.since_us.get_or_insert(t_us);
-            t_us - since >= Self::DWELL_US
-        } else {
-            self.since_us = None;
-            false
-        }
-    }
-}
-
-/// What the commander asks for at one tick.
+/// What the mission asks for at one tick.
 #[derive(Debug, Clone, Copy)]
 pub struct FlightCommand {
     pub setpoint: FlatOutput,
@@ -94,43 +36,93 @@ pub struct FlightCommand {
     pub motors_on: bool,
     /// The vehicle is on the floor: hold the controller's integrators at zero.
     pub hold_integrators: bool,
-    /// The mission is over (landed, motors off): stop.
+    /// Motion capture lost in flight: fly the commander's blind descent.
+    pub descend_blind: bool,
+    /// The vehicle's mode as the commander reports it.
+    pub mode: FlightMode,
+    /// The flight is over: the motors went off after they had run (landed,
+    /// or a failsafe disarmed the vehicle). `completed` says which.
     pub done: bool,
+    /// The mission ran to its end and landed.
+    pub completed: bool,
 }
 
-/// The mission commander of one flight.
+/// One mission flown from the floor by the ground-station [`Commander`],
+/// exactly as a ground station flies an uploaded mission: the file's
+/// [`Sequence`] is set as the mission, the vehicle is armed in MISSION at
+/// t = 0, and from then on the commander's land detector, integrator hold,
+/// failsafes and the [`mission::SequenceRunner`] decide each set-point. `fly`,
+/// `fly-inprocess` and the served vehicle therefore share one state machine.
 pub struct Flight {
-    runner: MissionRunner,
-    detector: LandDetector,
-    airborne: bool,
-    last_obs: VehicleObs,
+    commander: Commander,
     start_pos_m: Vec3,
     start_yaw_rad: f64,
-    /// Generous time limit, s: climb, transfer and tracking plus two minutes.
+    /// Fixed when the landing leg starts (kept after the runner is gone).
+    landing_point_m: Option<Vec3>,
+    /// The last command while the motors ran: held once they are off, so the
+    /// log shows the set-point the landing ended on.
+    last: Option<FlightCommand>,
+    /// Generous time limit, s: every leg as planned plus two minutes.
     pub time_limit_s: f64,
 }
 
 impl Flight {
-    pub fn new(file: &MissionFile) -> Result<Self, FlightError> {
-        let start = Vec3::from(file.start_m);
+    /// The mission `mission` (either form), with the commander's settings `cfg`.
+    pub fn new(mission: &Mission, cfg: CommanderConfig) -> Result<Self, FlightError> {
+        let start = Vec3::from(mission.start_m());
         let rest = Vec3::new(start.x, start.y, 0.0);
-        let runner = MissionRunner::new(file.plan, rest, file.start_yaw_rad)
-            .map_err(|e| FlightError::Plan(e.to_string()))?;
-        let time_limit_s = runner.climb_duration_s()
-            + runner.transfer_duration_s()
-            + file.plan.track.duration_s
-            + 120.0;
+        let yaw = mission.start_yaw_rad();
+        let plan_err = |e: mission::PlanError| FlightError::Plan(e.to_string());
+        let (sequence, leg_items, item_count) = match mission {
+            Mission::Plan(file) => {
+                // The plan runner validates the file with its own key names
+                // (`plan.track.duration_s`).
+                SequenceRunner::for_plan(&file.plan, rest, yaw).map_err(plan_err)?;
+                let sequence = Sequence::from_plan(&file.plan);
+                let n = sequence.legs.len() as u16;
+                (sequence, (0..n).collect(), n)
+            }
+            Mission::Items(file) => {
+                // What an upload of the same items becomes on this vehicle.
+                let ctx = ItemContext {
+                    home_m: rest.into(),
+                    takeoff_alt_m: cfg.takeoff_alt_m,
+                    cruise_speed_mps: cfg.cruise_speed_mps,
+                    ..ItemContext::default()
+                };
+                let c = file.sequence(&ctx).map_err(FlightError::Plan)?;
+                let n = u16::try_from(file.items.len()).unwrap_or(u16::MAX);
+                (c.sequence, c.leg_items, n)
+            }
+        };
+        let time_limit_s = SequenceRunner::new(sequence.clone(), FlatOutput::hold(rest, yaw), 0.0)
+            .map_err(plan_err)?
+            .time_limit_s();
+        let mut commander = Commander::new(cfg, rest, yaw);
+        commander
+            .fence()
+            .check_sequence(&sequence)
+            .map_err(|(leg, why)| FlightError::Plan(format!("leg {leg}: {why}")))?;
+        let refused = |r: Refusal| FlightError::Plan(r.text().to_string());
+        commander
+            .set_mission(MissionPlan {
+                sequence,
+                leg_items,
+                item_count,
+            })
+            .map_err(refused)?;
+        commander
+            .request(0, Request::SetMode(FlightMode::Mission), true)
+            .map_err(refused)?;
+        commander
+            .request(0, Request::Arm { force: false }, true)
+            .map_err(refused)?;
         Ok(Self {
-            runner,
-            detector: LandDetector::with_height(0.0, LandDetector::MISSION_HEIGHT_M),
-            airborne: false,
-            last_obs: VehicleObs {
-                pos_m: rest,
-                vel_mps: Vec3::zeros(),
-                landed: true,
-            },
+            commander,
             start_pos_m: rest,
-            start_yaw_rad: file.start_yaw_rad,
+            start_yaw_rad: yaw,
+            landing_point_m: None,
+            last: None,
             time_limit_s,
         })
     }
@@ -147,35 +139,63 @@ impl Flight {
         self.start_yaw_rad
     }
 
-    /// The set-point for time `t_us` given the current estimate.
-    pub fn command(&mut self, t_us: u64, estimate: Option<&VehicleState>) -> FlightCommand {
-        if let Some(est) = estimate {
-            let landed = self.detector.update(t_us, &est.pos_m, &est.vel_mps);
-            if est.pos_m.z - self.detector.ground_z_m > LandDetector::AIRBORNE_M {
-                self.airborne = true;
-            } else if landed {
-                self.airborne = false;
-            }
-            self.last_obs = VehicleObs {
-                pos_m: est.pos_m,
-                vel_mps: est.vel_mps,
-                landed,
-            };
+    /// The command for time `t_us` given the current estimate and the
+    /// estimator's health (`fly` has no battery model: full throughout).
+    pub fn command(
+        &mut self,
+        t_us: u64,
+        estimate: Option<&VehicleState>,
+        healthy: bool,
+    ) -> FlightCommand {
+        self.commander.set_health(healthy, 1.0);
+        let out = self.commander.update(t_us, estimate);
+        if let Some(p) = self.commander.landing_point_m() {
+            self.landing_point_m = Some(p);
         }
-        let t = t_us as f64 * 1e-6;
-        let cmd = self.runner.update(t, &self.last_obs);
-        FlightCommand {
-            setpoint: cmd.setpoint,
-            phase: cmd.phase,
-            motors_on: cmd.motors_on,
-            hold_integrators: !self.airborne,
-            done: cmd.phase == Phase::Done && !cmd.motors_on,
+        if !out.armed {
+            let completed = self.commander.mission_state() == MissionState::Complete;
+            let mut c = self.last.unwrap_or(FlightCommand {
+                setpoint: out.setpoint,
+                phase: Phase::Done,
+                motors_on: false,
+                hold_integrators: true,
+                descend_blind: false,
+                mode: out.mode,
+                done: true,
+                completed,
+            });
+            c.phase = Phase::Done;
+            c.motors_on = false;
+            c.hold_integrators = true;
+            c.descend_blind = false;
+            c.mode = out.mode;
+            c.done = true;
+            c.completed = completed;
+            self.last = Some(c);
+            return c;
         }
+        let c = FlightCommand {
+            setpoint: out.setpoint,
+            phase: out.phase.mission_phase().unwrap_or(Phase::Track),
+            motors_on: true,
+            hold_integrators: out.hold_integrators,
+            descend_blind: out.descend_blind,
+            mode: out.mode,
+            done: false,
+            completed: false,
+        };
+        self.last = Some(c);
+        c
     }
 
-    /// The predicted landing point, once tracking has ended.
+    /// The predicted landing point, once the landing has begun.
     pub fn landing_point_m(&self) -> Option<Vec3> {
-        self.runner.landing_point_m()
+        self.landing_point_m
+    }
+
+    /// What the commander said (STATUSTEXT-style events) since the last call.
+    pub fn take_events(&mut self) -> Vec<crate::commander::Event> {
+        self.commander.take_events()
     }
 }
 

@@ -14,6 +14,7 @@ pub mod mission_files;
 pub mod modes;
 pub mod overrides;
 pub mod params;
+pub mod phase;
 pub mod pilot;
 pub mod profile;
 pub mod sim;

@@ -86,15 +86,26 @@ enum FileOut {
     Json,
 }
 
-/// A mission path as a TOML mission: TOML itself, or a ground station's
-/// file (by extension) with the Appendix B form.
-fn load_mission(path: &std::path::Path, cfg: &Config) -> Result<mission::MissionFile, String> {
+/// A mission path as a mission to fly: TOML of either form, or a ground
+/// station's file (by extension). A ground file with the Appendix B form
+/// (take-off, track, land) becomes that plan, any other item list flies as
+/// its items, exactly as if it had been uploaded.
+fn load_mission(path: &std::path::Path, cfg: &Config) -> Result<mission::Mission, String> {
     match mission::formats::Format::of_path(path) {
-        None => mission::MissionFile::from_path(path).map_err(|e| e.to_string()),
+        None => mission::Mission::from_path(path).map_err(|e| e.to_string()),
         Some(format) => {
             let (fm, name) = read_ground_file(path, format)?;
-            autopilot::mission_files::file_to_mission(&fm, &cfg.gcs.origin, &name)
-                .map_err(|e| format!("{}: {e}", path.display()))
+            let shown = |e: String| format!("{}: {e}", path.display());
+            match autopilot::mission_files::file_to_mission(&fm, &cfg.gcs.origin, &name) {
+                Ok(file) => Ok(mission::Mission::Plan(file)),
+                Err(_) => {
+                    let (items, home) =
+                        autopilot::mission_files::from_file(&fm, &cfg.gcs.origin).map_err(shown)?;
+                    Ok(mission::Mission::Items(mission::ItemsFile::from_items(
+                        &name, &items, home,
+                    )))
+                }
+            }
         }
     }
 }
@@ -368,7 +379,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                 Some(ProfileArg::Px4Sitl) => autopilot::profile::Profile::Px4Sitl,
                 None => cfg.profile,
             };
-            profile.apply(&mut cfg, |k| std::env::var(k).ok())?;
+            cfg.apply_profile(profile, |k| std::env::var(k).ok())?;
             if let Some(f) = flavour {
                 cfg.gcs.flavour = f.into();
             }
@@ -497,9 +508,9 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             if let Some(c) = controller {
                 cfg.autopilot.controller = c.into();
             }
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let file = load_mission(&mission, &cfg)?;
             let started = Instant::now();
-            let report = fly::fly(&cfg, &file, seed, |_| {}).map_err(|e| e.to_string())?;
+            let report = fly::fly_mission(&cfg, &file, seed, |_| {}).map_err(|e| e.to_string())?;
             let wall = started.elapsed().as_secs_f64();
             let out = autopilot::flight::FlyOutput::new(report, wall);
             if json {

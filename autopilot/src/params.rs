@@ -18,6 +18,7 @@
 
 use crate::config::Config;
 use crate::control::{ControllerKind, ReferenceMode};
+use crate::profile::Profile;
 use serde::{Deserialize, Serialize};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -137,6 +138,23 @@ impl Default for ExtraParams {
 }
 
 impl ExtraParams {
+    /// The defaults a vehicle of `profile` starts with (before the parameter file).
+    pub fn for_profile(profile: Profile) -> Self {
+        use crate::profile::*;
+        match profile {
+            Profile::Lab => Self::default(),
+            Profile::Px4Sitl => ExtraParams {
+                takeoff_alt_m: PX4_TAKEOFF_ALT_M,
+                fence_distance_m: PX4_FENCE_DISTANCE_M,
+                fence_height_m: PX4_FENCE_HEIGHT_M,
+                fence_action: PX4_FENCE_ACTION,
+                cruise_speed_mps: PX4_CRUISE_MPS,
+                profile: Profile::Px4Sitl,
+                ..Self::default()
+            },
+        }
+    }
+
     /// Checks every value against the table's ranges (so a file loaded by serde
     /// is held to the same rules as a ground-station set); the error names the key.
     pub fn validate(&self) -> Result<(), String> {
@@ -676,6 +694,21 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("autopilot-params-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir.join(name)
+    }
+
+    #[test]
+    fn profile_defaults() {
+        assert_eq!(
+            ExtraParams::for_profile(Profile::Lab),
+            ExtraParams::default()
+        );
+        let x = ExtraParams::for_profile(Profile::Px4Sitl);
+        assert_eq!(x.takeoff_alt_m, 2.5);
+        assert_eq!(x.fence_distance_m, 1000.0);
+        assert_eq!(x.fence_height_m, 100.0);
+        assert_eq!(x.offboard_timeout_s, 0.5, "COM_OF_LOSS_T as PX4's");
+        assert_eq!(x.profile, Profile::Px4Sitl);
+        assert!(x.validate().is_ok(), "{:?}", x.validate());
     }
 
     #[test]

@@ -99,7 +99,7 @@ impl Pilot {
             self.mixer = Mixer::new(cfg.airframe.arm_m, cfg.airframe.yaw_coeff_m);
             self.airframe = cfg.airframe;
         } else {
-            self.controller.reconfigure(cfg);
+            self.controller.reconfigure(&cfg.lars, &cfg.rgtc);
         }
         if cfg.estimator != self.estimator_cfg {
             self.estimator = Estimator::new(cfg.estimator);

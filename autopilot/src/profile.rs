@@ -16,8 +16,6 @@
 //!
 //! Pure: the environment is read through a caller-given lookup.
 
-use crate::config::Config;
-use crate::params::ExtraParams;
 use qball::geo::GeoOrigin;
 use serde::{Deserialize, Serialize};
 
@@ -59,22 +57,6 @@ pub const PX4_FENCE_ACTION: u8 = 1;
 pub const PX4_CRUISE_MPS: f64 = 2.0;
 
 impl Profile {
-    /// The parameter defaults the vehicle starts with (before the parameter file).
-    pub fn extra_defaults(self) -> ExtraParams {
-        match self {
-            Profile::Lab => ExtraParams::default(),
-            Profile::Px4Sitl => ExtraParams {
-                takeoff_alt_m: PX4_TAKEOFF_ALT_M,
-                fence_distance_m: PX4_FENCE_DISTANCE_M,
-                fence_height_m: PX4_FENCE_HEIGHT_M,
-                fence_action: PX4_FENCE_ACTION,
-                cruise_speed_mps: PX4_CRUISE_MPS,
-                profile: Profile::Px4Sitl,
-                ..ExtraParams::default()
-            },
-        }
-    }
-
     /// OFFBOARD entry: PX4's rule (one valid set-point within COM_OF_LOSS_T)
     /// rather than the lab's established ≥ 2 Hz stream.
     pub fn offboard_entry_on_one_setpoint(self) -> bool {
@@ -86,18 +68,13 @@ impl Profile {
         self == Profile::Px4Sitl
     }
 
-    /// Applies the profile to a configuration: the geodetic origin (home) of
-    /// `px4-sitl` is PX4's, moved by PX4_HOME_LAT / PX4_HOME_LON / PX4_HOME_ALT
-    /// when `env` gives them. An unparsable or out-of-range value is an error
-    /// naming the variable.
-    pub fn apply(
-        self,
-        cfg: &mut Config,
-        env: impl Fn(&str) -> Option<String>,
-    ) -> Result<(), String> {
-        cfg.profile = self;
+    /// The geodetic origin (home) the profile puts the vehicle at: None for
+    /// the lab (the configuration's own), PX4's for `px4-sitl`, moved by
+    /// PX4_HOME_LAT / PX4_HOME_LON / PX4_HOME_ALT when `env` gives them. An
+    /// unparsable or out-of-range value is an error naming the variable.
+    pub fn home(self, env: impl Fn(&str) -> Option<String>) -> Result<Option<GeoOrigin>, String> {
         if self != Profile::Px4Sitl {
-            return Ok(());
+            return Ok(None);
         }
         let mut home = PX4_HOME;
         for (var, slot, bound) in [
@@ -116,8 +93,7 @@ impl Profile {
                 *slot = v;
             }
         }
-        cfg.gcs.origin = home;
-        Ok(())
+        Ok(Some(home))
     }
 }
 
@@ -135,58 +111,34 @@ mod tests {
     use super::*;
 
     #[test]
-    fn lab_is_the_default_and_changes_nothing() {
-        let mut cfg = Config::default();
-        assert_eq!(cfg.profile, Profile::Lab);
-        Profile::Lab.apply(&mut cfg, |_| None).unwrap();
-        assert_eq!(cfg, Config::default());
-        assert_eq!(Profile::Lab.extra_defaults(), ExtraParams::default());
+    fn lab_keeps_the_configured_home() {
+        assert_eq!(Profile::default(), Profile::Lab);
+        let env = |k: &str| (k == "PX4_HOME_LAT").then(|| "10".to_string());
+        assert_eq!(
+            Profile::Lab.home(env),
+            Ok(None),
+            "the lab ignores PX4's variables"
+        );
         assert!(!Profile::Lab.offboard_entry_on_one_setpoint());
     }
 
     #[test]
-    fn px4_sitl_defaults_are_px4s() {
-        let mut cfg = Config::default();
-        Profile::Px4Sitl.apply(&mut cfg, |_| None).unwrap();
-        assert_eq!(cfg.gcs.origin, PX4_HOME);
-        assert_eq!(cfg.profile, Profile::Px4Sitl);
-        let x = Profile::Px4Sitl.extra_defaults();
-        assert_eq!(x.takeoff_alt_m, 2.5);
-        assert_eq!(x.fence_distance_m, 1000.0);
-        assert_eq!(x.fence_height_m, 100.0);
-        assert_eq!(x.offboard_timeout_s, 0.5, "COM_OF_LOSS_T as PX4's");
-        assert!(x.validate().is_ok(), "{:?}", x.validate());
-        assert!(cfg.validate().is_ok());
-        // The config file round-trips the profile.
-        let back = Config::from_toml_str(&cfg.to_toml()).unwrap();
-        assert_eq!(back.profile, Profile::Px4Sitl);
-    }
-
-    #[test]
     fn px4_home_environment_is_honoured_and_checked() {
+        assert_eq!(Profile::Px4Sitl.home(|_| None), Ok(Some(PX4_HOME)));
         let env = |k: &str| match k {
             "PX4_HOME_LAT" => Some("-35.363261".to_string()),
             "PX4_HOME_ALT" => Some(" 584 ".to_string()),
             _ => None,
         };
-        let mut cfg = Config::default();
-        Profile::Px4Sitl.apply(&mut cfg, env).unwrap();
-        assert_eq!(cfg.gcs.origin.lat_deg, -35.363261);
-        assert_eq!(cfg.gcs.origin.lon_deg, PX4_HOME.lon_deg);
-        assert_eq!(cfg.gcs.origin.alt_m, 584.0);
+        let h = Profile::Px4Sitl.home(env).unwrap().unwrap();
+        assert_eq!(h.lat_deg, -35.363261);
+        assert_eq!(h.lon_deg, PX4_HOME.lon_deg);
+        assert_eq!(h.alt_m, 584.0);
         let bad = |k: &str| (k == "PX4_HOME_LON").then(|| "east".to_string());
-        let e = Profile::Px4Sitl
-            .apply(&mut Config::default(), bad)
-            .unwrap_err();
+        let e = Profile::Px4Sitl.home(bad).unwrap_err();
         assert!(e.contains("PX4_HOME_LON"), "{e}");
         let far = |k: &str| (k == "PX4_HOME_LAT").then(|| "91".to_string());
-        let e = Profile::Px4Sitl
-            .apply(&mut Config::default(), far)
-            .unwrap_err();
+        let e = Profile::Px4Sitl.home(far).unwrap_err();
         assert!(e.contains("PX4_HOME_LAT") && e.contains("91"), "{e}");
-        // The lab ignores PX4's variables.
-        let mut cfg = Config::default();
-        Profile::Lab.apply(&mut cfg, env).unwrap();
-        assert_eq!(cfg.gcs.origin, GeoOrigin::default());
     }
 }

@@ -203,6 +203,76 @@ fn every_shipped_mission_lands_on_its_predicted_point_through_two_processes() {
     }
 }
 
+/// World positions (x, y, z) of truth.csv, one per simulator step.
+fn truth_positions(dir: &Path) -> Vec<[f64; 3]> {
+    let text = std::fs::read_to_string(dir.join("truth.csv")).expect("truth log");
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .skip(1)
+                .take(3)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            (v.len() == 3).then(|| [v[0], v[1], v[2]])
+        })
+        .collect()
+}
+
+#[test]
+fn a_standard_waypoint_mission_flies_its_items_through_two_processes() {
+    // One mission stack: `fly` hands the items to the commander as an upload
+    // would, so NAV_TAKEOFF, the NAV_WAYPOINTs and NAV_RETURN_TO_LAUNCH fly as
+    // they do from a ground station.
+    let logs = scratch("waypoints");
+    let (v, out) = fly("items/lab-square.toml", &[], &logs);
+    assert!(
+        out.status.success(),
+        "exit {:?}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(v["completed"], true, "{v}");
+    assert_eq!(v["crashed"], false, "{v}");
+    let dir = PathBuf::from(v["log_dir"].as_str().unwrap_or(""));
+    let truth = truth_positions(&dir);
+    assert!(truth.len() > 10_000, "{} truth rows", truth.len());
+    // Each waypoint is held 2 s within its 5 cm acceptance radius: the true
+    // position must come within that of every corner.
+    for corner in [[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]] {
+        let closest = truth
+            .iter()
+            .map(|p| {
+                ((p[0] - corner[0]).powi(2) + (p[1] - corner[1]).powi(2) + (p[2] - 1.0).powi(2))
+                    .sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(closest < 0.05, "corner {corner:?}: closest {closest:.3} m");
+    }
+    // Returned to launch and landed there, motors off on the floor.
+    let last = truth.last().copied().unwrap_or([f64::NAN; 3]);
+    let home_err = (last[0].powi(2) + last[1].powi(2)).sqrt();
+    assert!(home_err < 0.05, "landed {home_err:.3} m from home");
+    assert!(last[2].abs() < 0.01, "rests at z = {:.4} m", last[2]);
+    let touchdown = v["touchdown_speed_mps"].as_f64().unwrap_or(f64::NAN);
+    assert!(touchdown < 0.5, "touchdown {touchdown} m/s");
+    // The same file in one process: the same legs, so the same figures to
+    // within the link's f32 rounding.
+    let cfg = autopilot::config::Config::default();
+    let mission =
+        mission::Mission::from_path(repo().join("mission/missions/items/lab-square.toml"))
+            .expect("parses");
+    let inproc = autopilot::sim::fly::fly_mission(&cfg, &mission, 1, |_| {}).expect("flies");
+    assert!(inproc.completed);
+    let sim_two = v["sim_time_s"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        (inproc.sim_time_s - sim_two).abs() < 1.0,
+        "in-process {} s vs two-process {sim_two} s",
+        inproc.sim_time_s
+    );
+}
+
 #[test]
 fn same_seed_gives_a_bit_identical_flight() {
     let logs = scratch("determinism");

@@ -33,7 +33,7 @@
 //! [`shipped_missions`].
 
 use crate::plan::Plan;
-use crate::runner::MissionRunner;
+use crate::sequence::SequenceRunner;
 use crate::validate::{finite, finite3, PlanError};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -132,9 +132,92 @@ impl MissionFile {
         Vector3::from(self.start_m)
     }
 
-    /// A runner for this mission.
-    pub fn runner(&self) -> Result<MissionRunner, PlanError> {
-        MissionRunner::new(self.plan, self.start_pos_m(), self.start_yaw_rad)
+    /// A runner for this mission, from rest at the start (t = 0).
+    pub fn runner(&self) -> Result<SequenceRunner, PlanError> {
+        SequenceRunner::for_plan(&self.plan, self.start_pos_m(), self.start_yaw_rad)
+    }
+}
+
+/// A mission file of either form: one Appendix B plan ([`MissionFile`]) or a
+/// list of items ([`crate::ItemsFile`]). A TOML file with an `items` array is
+/// the second.
+// One value per flight, never in a collection: the size difference costs
+// nothing, and boxing the plan would only add an indirection to every use.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Mission {
+    Plan(MissionFile),
+    Items(crate::ItemsFile),
+}
+
+impl Mission {
+    /// Parse TOML text of either form (the plan form is also validated; the
+    /// items are checked when converted, as an upload is).
+    pub fn from_toml_str(text: &str) -> Result<Self, MissionFileError> {
+        let table: toml::Table = toml::from_str(text)?;
+        if table.contains_key("items") {
+            let f: crate::ItemsFile = toml::from_str(text)?;
+            if f.name.trim().is_empty() {
+                return Err(MissionFileError::EmptyName);
+            }
+            finite3("start_m", &f.start_m)?;
+            finite("start_yaw_rad", f.start_yaw_rad)?;
+            Ok(Mission::Items(f))
+        } else {
+            MissionFile::from_toml_str(text).map(Mission::Plan)
+        }
+    }
+
+    /// Read and parse the mission file at `path`.
+    pub fn from_path(path: impl AsRef<Path>) -> Result<Self, MissionFileError> {
+        let path = path.as_ref();
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| MissionFileError::Io {
+            path: shown.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text).map_err(|e| MissionFileError::InFile {
+            path: shown,
+            source: Box::new(e),
+        })
+    }
+
+    /// The mission's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Mission::Plan(f) => &f.name,
+            Mission::Items(f) => &f.name,
+        }
+    }
+
+    /// Where the vehicle sits at the start (home), m.
+    pub fn start_m(&self) -> [f64; 3] {
+        match self {
+            Mission::Plan(f) => f.start_m,
+            Mission::Items(f) => f.start_m,
+        }
+    }
+
+    /// Heading at the start, rad.
+    pub fn start_yaw_rad(&self) -> f64 {
+        match self {
+            Mission::Plan(f) => f.start_yaw_rad,
+            Mission::Items(f) => f.start_yaw_rad,
+        }
+    }
+
+    /// The TOML text of this mission.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        match self {
+            Mission::Plan(f) => toml::to_string(f),
+            Mission::Items(f) => toml::to_string(f),
+        }
+    }
+}
+
+impl From<MissionFile> for Mission {
+    fn from(f: MissionFile) -> Self {
+        Mission::Plan(f)
     }
 }
 
@@ -172,8 +255,8 @@ pub fn shipped_missions() -> Vec<(&'static str, &'static str)> {
 mod tests {
     use super::*;
     use crate::flat::{FlatOutput, Trajectory};
+    use crate::legs::VehicleObs;
     use crate::plan::{Phase, TransferMode};
-    use crate::runner::VehicleObs;
     use crate::trajectory::{Circle, TrajectorySpec};
 
     fn parse_err(text: &str) -> String {

@@ -105,6 +105,27 @@ pub mod cmd {
     /// MAV_CMD_USER_4: landing settings for the landings that follow; 1 × [`QB_PARAMS`].
     pub const QB_SET_LAND: u16 = 31013;
 
+    /// Every command this crate converts.
+    pub const ALL: [u16; 17] = [
+        NAV_WAYPOINT,
+        NAV_LOITER_UNLIM,
+        NAV_LOITER_TURNS,
+        NAV_LOITER_TIME,
+        NAV_RETURN_TO_LAUNCH,
+        NAV_LAND,
+        NAV_TAKEOFF,
+        DO_CHANGE_SPEED,
+        QB_TRACK_HOLD,
+        QB_TRACK_CIRCLE,
+        QB_TRACK_HEIGHT_CIRCLE,
+        QB_TRACK_VERTICAL_CIRCLE,
+        QB_TRACK_LISSAJOUS,
+        QB_PARAMS,
+        QB_SET_TAKEOFF,
+        QB_SET_TRANSFER,
+        QB_SET_LAND,
+    ];
+
     /// The name used in messages and docs/mavlink.md, if the command is one of ours.
     pub fn name(command: u16) -> Option<&'static str> {
         Some(match command {

@@ -17,10 +17,14 @@
 //! - [`transfer`]: [`Transfer`], a quintic per axis and in heading matching
 //!   position, velocity and acceleration at both ends (C² joins), with a
 //!   duration given or chosen from speed/acceleration limits.
+//! - [`legs`]: the leg specs ([`TakeoffSpec`], [`TransferSpec`],
+//!   [`TrackSpec`], [`LandSpec`]), [`Phase`] and [`VehicleObs`] (a leaf).
 //! - [`plan`]: the Appendix B mission as data ([`Plan`]: takeoff, transfer,
-//!   track, land) and [`Phase`].
-//! - [`runner`]: [`MissionRunner`], the pure state machine executing a plan
-//!   from [`VehicleObs`] to [`MissionCommand`].
+//!   track, land).
+//! - [`sequence`]: a mission as legs ([`Sequence`]: an Appendix B plan, an
+//!   uploaded item list or a mode) and [`sequence::SequenceRunner`], the pure
+//!   state machine flying one from [`VehicleObs`].
+//! - [`items`]: MAVLink mission items to a sequence and back.
 //! - [`file`](mod@file): TOML mission files ([`MissionFile`]) and the six shipped
 //!   missions ([`shipped_missions`]).
 //! - [`validate`]: [`PlanError`], naming the bad key as in a mission file.
@@ -29,19 +33,21 @@ pub mod file;
 pub mod flat;
 pub mod formats;
 pub mod items;
+pub mod items_file;
+pub mod legs;
 pub mod plan;
-pub mod runner;
 pub mod sequence;
 pub mod trajectory;
 pub mod transfer;
 pub mod validate;
 
-pub use file::{shipped_missions, MissionFile, MissionFileError};
+pub use file::{shipped_missions, Mission, MissionFile, MissionFileError};
 pub use flat::{FlatOutput, Trajectory};
 pub use items::{Item, ItemError};
-pub use plan::{LandSpec, Phase, Plan, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
-pub use runner::{MissionCommand, MissionRunner, VehicleObs};
-pub use sequence::{Leg, Sequence};
+pub use items_file::ItemsFile;
+pub use legs::{LandSpec, Phase, TakeoffSpec, TrackSpec, TransferMode, TransferSpec, VehicleObs};
+pub use plan::Plan;
+pub use sequence::{Leg, Sequence, SequenceCommand, SequenceRunner};
 pub use trajectory::{Circle, HeightCircle, Hold, Lissajous, TrajectorySpec, VerticalCircle};
 pub use transfer::{Transfer, TransferLimits};
 pub use validate::PlanError;

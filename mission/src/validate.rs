@@ -1,7 +1,7 @@
 //! Validation of plan values: one error type naming the offending key.
 //!
 //! Keys are spelled as they appear in a mission file (`plan.track.duration_s`,
-//! `plan.track.trajectory.radius_m`), so an error from [`crate::MissionRunner::new`]
+//! `plan.track.trajectory.radius_m`), so an error from [`crate::SequenceRunner::for_plan`]
 //! and one from [`crate::MissionFile::from_toml_str`] read the same.
 
 use thiserror::Error;

@@ -4,8 +4,8 @@
 
 use mission::sequence::{SequenceCommand, SequenceRunner, GOTO_ACCEPTANCE_TIMEOUT_S};
 use mission::{
-    Circle, FlatOutput, Hold, LandSpec, Leg, MissionRunner, Phase, Plan, Sequence, TakeoffSpec,
-    TrackSpec, Trajectory, TrajectorySpec, TransferMode, TransferSpec, VehicleObs,
+    Circle, FlatOutput, Hold, LandSpec, Leg, Phase, Plan, Sequence, TakeoffSpec, TrackSpec,
+    Trajectory, TrajectorySpec, TransferMode, TransferSpec, VehicleObs,
 };
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -694,17 +694,17 @@ fn circle_plan() -> Plan {
 }
 
 #[test]
-fn track_leg_equals_mission_runner() {
-    // The MissionRunner's transfer + track, against a one-leg sequence started
-    // at the hover point at the instant MissionRunner's transfer begins, and
+fn track_leg_equals_the_plan_runner() {
+    // The plan runner's transfer + track, against a one-leg sequence started
+    // at the hover point at the instant the plan's transfer begins, and
     // against the trajectory itself.
     for mode in [TransferMode::Smooth, TransferMode::Step] {
         let mut plan = circle_plan();
         plan.transfer.mode = mode;
-        let mut mr = MissionRunner::new(plan, Vector3::zeros(), 0.0).expect("valid");
+        let mut mr = SequenceRunner::for_plan(&plan, Vector3::zeros(), 0.0).expect("valid");
         // Ideal vehicle: the hover clock starts at the first update at or
         // after the climb end, the transfer hover_s after that.
-        let climb_s = mr.climb_duration_s();
+        let climb_s = mr.path_duration_s(0).unwrap_or(0.0);
         let i_hover = (0..).find(|i| *i as f64 * DT_S >= climb_s).expect("grid");
         let t_transfer = i_hover as f64 * DT_S + plan.takeoff.hover_s;
         let hover = FlatOutput::hold(Vector3::new(0.0, 0.0, plan.takeoff.height_m), 0.0);
@@ -713,7 +713,7 @@ fn track_leg_equals_mission_runner() {
             track: plan.track,
         }];
         let mut sr = SequenceRunner::new(Sequence { legs }, hover, t_transfer).expect("valid");
-        let t_track = t_transfer + mr.transfer_duration_s();
+        let t_track = t_transfer + mr.path_duration_s(1).unwrap_or(0.0);
         let mut obs = VehicleObs {
             pos_m: Vector3::zeros(),
             vel_mps: Vector3::zeros(),

@@ -14,7 +14,7 @@ use qball::mixer::{ROTOR_DIRECTION, SPIN};
 use qball::{Airframe, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{check_finite3, check_positive, ConfigError};
+use crate::checks::{check_finite3, check_positive, ConfigError};
 
 /// Thrust axes R_i e3 of (29), body frame, as printed (normalised at use: the
 /// printed vectors have norms 1.0000, 0.9986, 0.9986, 1.0000).

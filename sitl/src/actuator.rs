@@ -22,7 +22,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{check_positive, ConfigError};
+use crate::checks::{check_positive, ConfigError};
 use crate::rigid_body::OdeState;
 
 /// Actuator dynamics switches and constants.

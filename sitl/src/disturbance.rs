@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{check_finite3, check_non_negative, check_positive, ConfigError};
+use crate::checks::{check_finite3, check_non_negative, check_positive, ConfigError};
 
 /// Wind configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -35,7 +35,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{is_multiple, ConfigError};
+use crate::checks::{is_multiple, ConfigError};
 use crate::sensors::MocapSample;
 
 /// ChaCha8 stream (of the sensors' seed) of the mocap packet loss.

@@ -22,6 +22,7 @@
 
 pub mod actual_model;
 pub mod actuator;
+pub mod checks;
 pub mod config;
 pub mod disturbance;
 pub mod faults;

@@ -21,12 +21,14 @@
 //!   further `offboard_land_s`.
 
 pub mod geofence;
+pub mod land_detector;
 pub mod offboard;
 pub mod orbit;
 
 use crate::control::VehicleState;
-use crate::flight::LandDetector;
 use crate::modes::FlightMode;
+use crate::phase::FlightPhase;
+pub use land_detector::LandDetector;
 use mission::sequence::{SequenceCommand, SequenceRunner};
 use mission::{FlatOutput, LandSpec, Leg, Phase, Sequence, TakeoffSpec, TransferSpec, VehicleObs};
 pub use offboard::{OffboardStream, OffboardTarget};
@@ -290,8 +292,8 @@ pub struct CommanderOutput {
     pub hold_integrators: bool,
     pub mode: FlightMode,
     pub landed_state: LandedState,
-    /// Phase code for the log: 0-4 as the mission phases, 5 hold, 6 off-board.
-    pub phase_code: f64,
+    /// What the vehicle is doing (logged as its code).
+    pub phase: FlightPhase,
     /// The motion capture is lost in flight: fly the blind descent (level
     /// attitude, vertical speed [`BLIND_DESCENT_MPS`]) instead of the set-point.
     pub descend_blind: bool,
@@ -570,7 +572,7 @@ impl Commander {
                 hold_integrators: true,
                 mode: FlightMode::Posctl,
                 landed_state: LandedState::OnGround,
-                phase_code: 4.0,
+                phase: FlightPhase::Done,
                 descend_blind: false,
             },
         }
@@ -1026,12 +1028,11 @@ impl Commander {
 
     /// The Appendix B landing as modes fly it: the stepwise descent ends 10 cm
     /// *below* the floor, so the last step presses the vehicle onto it, and the
-    /// motors stop when the land detector sees it resting there. Why: with the
-    /// last set-point on the floor itself, the detector (within 3 cm, still)
-    /// can fire while the vehicle hovers a couple of centimetres up with its
-    /// integrators held, and the motors cut in the air (a 2.4 cm drop measured
-    /// 0.55 m/s at touchdown in SITL). The height cut-off is kept below the
-    /// floor, so it never fires first.
+    /// motors stop when the land detector sees it resting there (within
+    /// [`LandDetector::HEIGHT_M`] and still). Pressing below the floor makes
+    /// sure the vehicle gets there whatever a controller's steady height
+    /// offset; the height cut-off is kept below the floor, so it never fires
+    /// first.
     fn land_spec(&self) -> LandSpec {
         let floor = self.detector.ground_z_m();
         LandSpec {
@@ -1293,11 +1294,11 @@ impl Commander {
         if !self.armed {
             let here = self.here();
             self.last_sp = FlatOutput::hold(here, self.last_yaw_rad);
-            return self.output(false, true, 4.0);
+            return self.output(false, true, FlightPhase::Done);
         }
         self.preflight_disarm(t_us);
         if !self.armed {
-            return self.output(false, true, 4.0);
+            return self.output(false, true, FlightPhase::Done);
         }
         if self.mode == FlightMode::Offboard {
             self.offboard_tick(t_us);
@@ -1306,14 +1307,14 @@ impl Commander {
         // other failsafes (fence, data link, battery landing) would fly the
         // position controller on a drifting dead reckoning.
         if self.blind_check(t_us) {
-            return self.output(self.armed, false, 3.0);
+            return self.output(self.armed, false, FlightPhase::Land);
         }
         if self.estimate_ok {
             self.fence_check(t_us);
         }
         self.gcs_check(t_us);
         self.battery_check(t_us);
-        let mut phase_code = 5.0;
+        let mut phase = FlightPhase::Hold;
         if let Some((runner, purpose)) = self.runner.as_mut() {
             let purpose = *purpose;
             let obs = self.last_obs.unwrap_or(VehicleObs {
@@ -1323,11 +1324,11 @@ impl Commander {
             });
             let c = runner.update(t_us as f64 * 1e-6, &obs);
             self.last_sp = c.setpoint;
-            phase_code = crate::flight::phase_code(c.phase);
+            phase = c.phase.into();
             self.after_sequence(purpose, &c);
         } else if self.mode == FlightMode::Offboard {
             self.last_sp = self.offboard.reference(t_us);
-            phase_code = 6.0;
+            phase = FlightPhase::Offboard;
         } else {
             self.last_sp = self.hold;
             // Armed, idle on the floor: press down lightly (module docs).
@@ -1336,10 +1337,10 @@ impl Commander {
             }
         }
         if !self.armed {
-            return self.output(false, true, 4.0);
+            return self.output(false, true, FlightPhase::Done);
         }
         let hold_integrators = !self.airborne;
-        self.output(true, hold_integrators, phase_code)
+        self.output(true, hold_integrators, phase)
     }
 
     fn preflight_disarm(&mut self, t_us: u64) {
@@ -1584,7 +1585,12 @@ impl Commander {
         }
     }
 
-    fn output(&mut self, armed: bool, hold_integrators: bool, phase_code: f64) -> CommanderOutput {
+    fn output(
+        &mut self,
+        armed: bool,
+        hold_integrators: bool,
+        phase: FlightPhase,
+    ) -> CommanderOutput {
         // The off-board hold becomes a landing after COM_OF_LAND_T.
         if let Some(lost) = self.offboard_lost_us {
             if self.mode != FlightMode::Loiter || !self.armed {
@@ -1621,10 +1627,15 @@ impl Commander {
             hold_integrators,
             mode: self.mode,
             landed_state,
-            phase_code,
+            phase,
             descend_blind: armed && self.blind_since_us.is_some(),
         };
         self.last_output
+    }
+
+    /// The landing point of the sequence flying, once its landing has begun.
+    pub fn landing_point_m(&self) -> Option<Vec3> {
+        self.runner.as_ref().and_then(|(r, _)| r.landing_point_m())
     }
 
     /// The output of the last [`Commander::update`].

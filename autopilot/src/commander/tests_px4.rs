@@ -20,7 +20,7 @@ struct Sim {
 
 impl Sim {
     fn new(profile: Profile) -> Self {
-        let cfg = CommanderConfig::from_extra(&profile.extra_defaults());
+        let cfg = CommanderConfig::from_extra(&crate::params::ExtraParams::for_profile(profile));
         Self {
             c: Commander::new(cfg, Vec3::zeros(), 0.0),
             t_us: 0,

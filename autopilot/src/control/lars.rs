@@ -197,8 +197,8 @@ impl Lars {
 }
 
 impl Controller for Lars {
-    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig) {
-        self.set_config(cfg.lars);
+    fn reconfigure(&mut self, lars: &LarsConfig, _rgtc: &super::RgtcConfig) {
+        self.set_config(*lars);
     }
 
     fn kind(&self) -> ControllerKind {

@@ -133,9 +133,10 @@ pub trait Controller: Send {
     /// minus the horizontal acceleration the vehicle feels that it did not
     /// command (the actual model's tilted rotors). Default: ignored.
     fn preload_horizontal_trim(&mut self, _trim_mps2: [f64; 2]) {}
-    /// Take new gains and limits from `cfg` keeping the internal states, so a
-    /// change in flight is bumpless (a ground station tuning a loop).
-    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig);
+    /// Take new gains and limits (each controller its own of `lars`, `rgtc`)
+    /// keeping the internal states, so a change in flight is bumpless (a
+    /// ground station tuning a loop).
+    fn reconfigure(&mut self, lars: &LarsConfig, rgtc: &RgtcConfig);
 }
 
 pub(crate) fn check_inputs(

@@ -149,8 +149,8 @@ impl Rgtc {
 }
 
 impl Controller for Rgtc {
-    fn reconfigure(&mut self, cfg: &crate::config::AutopilotConfig) {
-        self.set_config(cfg.rgtc);
+    fn reconfigure(&mut self, _lars: &super::LarsConfig, rgtc: &RgtcConfig) {
+        self.set_config(*rgtc);
     }
 
     fn kind(&self) -> ControllerKind {

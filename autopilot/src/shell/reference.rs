@@ -25,12 +25,8 @@ pub fn csv(file: &MissionFile, rate_hz: f64) -> Result<String, String> {
         landed: false,
     };
     let mut t0: Option<f64> = None;
-    // Bounded: climb + hover + transfer + track, plus a margin.
-    let limit_s = runner.climb_duration_s()
-        + file.plan.takeoff.hover_s
-        + runner.transfer_duration_s()
-        + file.plan.track.duration_s
-        + 60.0;
+    // Bounded: every leg as planned, plus a margin.
+    let limit_s = runner.time_limit_s();
     let mut k = 0u64;
     loop {
         let t = k as f64 * dt;

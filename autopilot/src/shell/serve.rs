@@ -66,7 +66,7 @@ impl Driver for ServeDriver {
             setpoint: out.setpoint,
             armed: out.armed,
             hold_integrators: out.hold_integrators,
-            phase: out.phase_code,
+            phase: f64::from(out.phase.code()),
             mode: out.mode,
             done: false,
             descend_blind: out.descend_blind,

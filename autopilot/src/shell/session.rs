@@ -14,10 +14,10 @@ use crate::commander::{Commander, CommanderConfig};
 use crate::config::Config;
 use crate::control::VehicleState;
 use crate::flight::{phase_code, Flight, FlyOutput, Recorder};
-use crate::modes::FlightMode;
 use crate::params::ParamTable;
+use crate::phase::FlightPhase;
 use crate::pilot::{Pilot, PilotOutput};
-use mission::{MissionFile, Phase};
+use mission::{Mission, Phase};
 use qball::Vec3;
 use simlink::transport::{Endpoint, Link};
 use std::path::{Path, PathBuf};
@@ -73,20 +73,16 @@ struct MissionDriver {
 }
 
 impl Driver for MissionDriver {
-    fn command(&mut self, t_us: u64, est: Option<&VehicleState>, _healthy: bool) -> DriverCommand {
-        let c = self.flight.command(t_us, est);
+    fn command(&mut self, t_us: u64, est: Option<&VehicleState>, healthy: bool) -> DriverCommand {
+        let c = self.flight.command(t_us, est, healthy);
         if c.done {
-            self.completed = true;
+            self.completed = c.completed;
             self.motors_off_us.get_or_insert(t_us);
-        } else if !c.motors_on && c.phase != Phase::Takeoff {
-            self.motors_off_us.get_or_insert(t_us);
+            self.done_us.get_or_insert(t_us);
         }
         // After the mission ends the motors stay off a while longer, so the
         // vehicle comes to rest on the floor and truth.csv records the real
         // touchdown (as `sim::fly` does in one process).
-        if c.done {
-            self.done_us.get_or_insert(t_us);
-        }
         let resting = c.done
             && self
                 .done_us
@@ -97,13 +93,9 @@ impl Driver for MissionDriver {
             armed: c.motors_on,
             hold_integrators: c.hold_integrators,
             phase: phase_code(c.phase),
-            // Appendix B phases 1-2 are the mission; phase 3 is the landing.
-            mode: match c.phase {
-                Phase::Land | Phase::Done => FlightMode::Land,
-                _ => FlightMode::Mission,
-            },
+            mode: c.mode,
             done: (c.done && !resting) || timed_out,
-            descend_blind: false,
+            descend_blind: c.descend_blind,
         }
     }
 
@@ -111,23 +103,15 @@ impl Driver for MissionDriver {
         if let Some(m) = self.monitor.as_mut() {
             m.tick(t_us, cmd);
         }
-        let phase = mission_phase(cmd.phase);
+        let phase = FlightPhase::from_code(cmd.phase as u8)
+            .and_then(FlightPhase::mission_phase)
+            .unwrap_or(Phase::Done);
         self.records.push((t_us, phase, cmd.setpoint.pos_m));
         if self.records.len().is_multiple_of(500) {
             if let Some(kb) = self.sitl_pid.and_then(|p| peak_rss_kb(&p.to_string())) {
                 self.sitl_peak_kb = Some(self.sitl_peak_kb.map_or(kb, |m| m.max(kb)));
             }
         }
-    }
-}
-
-fn mission_phase(code: f64) -> Phase {
-    match code as u8 {
-        0 => Phase::Takeoff,
-        1 => Phase::Transfer,
-        2 => Phase::Track,
-        3 => Phase::Land,
-        _ => Phase::Done,
     }
 }
 
@@ -322,7 +306,10 @@ impl Session<'_> {
         });
         // Parameters: the configuration, then the saved file if there is one.
         let param_file = self.param_file();
-        let mut params = ParamTable::new(self.cfg.clone(), self.cfg.profile.extra_defaults());
+        let mut params = ParamTable::new(
+            self.cfg.clone(),
+            crate::params::ExtraParams::for_profile(self.cfg.profile),
+        );
         if param_file.exists() {
             match params.load(&param_file) {
                 Ok(n) => eprintln!("autopilot: {n} parameters from {}", param_file.display()),
@@ -438,8 +425,8 @@ impl Session<'_> {
     }
 
     /// `autopilot fly`: one mission, then the report.
-    pub fn fly(&self, file: &MissionFile, json: bool) -> Result<ExitCode, ShellError> {
-        let run = match self.fly_report(file)? {
+    pub fn fly(&self, mission: &Mission, json: bool) -> Result<ExitCode, ShellError> {
+        let run = match self.fly_report(mission)? {
             Ok(run) => run,
             Err(code) => return Ok(code),
         };
@@ -471,17 +458,18 @@ impl Session<'_> {
 
     /// Flies `file`; Ok(Err(code)) when the flight was stopped (signal, link loss)
     /// after its message was printed.
-    pub fn fly_report(&self, file: &MissionFile) -> Result<Result<FlyRun, ExitCode>, ShellError> {
-        let flight = Flight::new(file).map_err(|e| ShellError::Setup(e.to_string()))?;
+    pub fn fly_report(&self, mission: &Mission) -> Result<Result<FlyRun, ExitCode>, ShellError> {
+        let flight = Flight::new(mission, crate::sim::fly::commander_config(self.cfg))
+            .map_err(|e| ShellError::Setup(e.to_string()))?;
         let (p0, _) = flight.start_pose();
         let yaw = flight.start_yaw_rad();
         let began = Instant::now();
         let path = if self.view.is_some() {
-            super::view::planned_path(file)
+            super::view::planned_path(mission)
         } else {
             Vec::new()
         };
-        let mut r = self.start(&file.name, (p0.x, p0.y, yaw), path)?;
+        let mut r = self.start(mission.name(), (p0.x, p0.y, yaw), path)?;
         let sitl_pid = r.child.pid();
         let monitor = self
             .link_specs()
@@ -538,7 +526,7 @@ impl Session<'_> {
             rec.touchdown(p);
         }
         let report = rec.report(
-            &file.name,
+            mission.name(),
             &self.cfg.autopilot.controller.to_string(),
             self.seed,
             end_us,

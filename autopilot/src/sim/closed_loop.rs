@@ -5,7 +5,7 @@
 
 use crate::config::Config;
 use crate::control::{ControlOutput, Controller, VehicleState};
-use crate::pilot::Pilot;
+use crate::pilot::{Pilot, PilotOutput};
 use mission::FlatOutput;
 use sitl::{Plant, RigidBodyState, Sensors};
 
@@ -130,11 +130,36 @@ impl ClosedLoop {
         self.pilot.estimate(self.plant.time_us())
     }
 
+    /// The estimator's health now (motion capture fresh).
+    pub fn healthy(&self) -> bool {
+        self.pilot.healthy(self.plant.time_us())
+    }
+
     /// One control period with set-point `sp`; motors off when `armed` is false.
     pub fn tick(&mut self, sp: &FlatOutput, armed: bool) -> Tick {
         let time_us = self.plant.time_us();
-        let truth = *self.plant.state();
         let out = self.pilot.control(time_us, sp, armed, self.control_dt_s);
+        self.step_with(time_us, sp, out)
+    }
+
+    /// One control period of the commander's blind descent (motion capture
+    /// lost in flight), as the two-process loop flies it.
+    pub fn tick_blind_descent(&mut self) -> Tick {
+        let time_us = self.plant.time_us();
+        let out = self.pilot.control_blind_descent(
+            time_us,
+            crate::commander::BLIND_DESCENT_MPS,
+            self.control_dt_s,
+        );
+        let sp = out.estimate.map_or_else(
+            || FlatOutput::hold(self.plant.state().pos_m, 0.0),
+            |e| FlatOutput::hold(e.pos_m, 0.0),
+        );
+        self.step_with(time_us, &sp, out)
+    }
+
+    fn step_with(&mut self, time_us: u64, sp: &FlatOutput, out: PilotOutput) -> Tick {
+        let truth = *self.plant.state();
         for _ in 0..self.steps_per_tick {
             self.plant.step(&out.rotor_cmd_n);
             let frame = self.sensors.sample(&self.plant);

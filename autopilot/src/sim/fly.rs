@@ -1,9 +1,10 @@
 //! Flying a mission file in one process (plant and pilot in lockstep).
 
 use super::closed_loop::{ClosedLoop, SetupError, Tick};
+use crate::commander::CommanderConfig;
 use crate::config::Config;
 use crate::flight::{tilt_rad, Flight, FlightError, FlightReport, Recorder};
-use mission::MissionFile;
+use mission::{Mission, MissionFile};
 use qball::Vec3;
 use sitl::RigidBodyState;
 
@@ -21,15 +22,33 @@ pub enum FlyError {
     Flight(#[from] FlightError),
 }
 
-/// Flies `file` with the configured controller; `on_tick` sees every tick (for logs).
+/// The commander's settings of a configuration: the profile's parameter
+/// defaults, as the served vehicle starts with.
+pub fn commander_config(cfg: &Config) -> CommanderConfig {
+    CommanderConfig::from_extra(&crate::params::ExtraParams::for_profile(cfg.profile))
+}
+
+/// Flies the Appendix B mission `file` with the configured controller;
+/// `on_tick` sees every tick (for logs).
 pub fn fly(
     cfg: &Config,
     file: &MissionFile,
     seed: u64,
+    on_tick: impl FnMut(&Tick),
+) -> Result<FlightReport, FlyError> {
+    fly_mission(cfg, &Mission::Plan(file.clone()), seed, on_tick)
+}
+
+/// Flies `mission` (either form) with the configured controller; `on_tick`
+/// sees every tick (for logs).
+pub fn fly_mission(
+    cfg: &Config,
+    mission: &Mission,
+    seed: u64,
     mut on_tick: impl FnMut(&Tick),
 ) -> Result<FlightReport, FlyError> {
     let mut sim = ClosedLoop::new(cfg, seed)?;
-    let mut flight = Flight::new(file)?;
+    let mut flight = Flight::new(mission, commander_config(cfg))?;
     let (pos_m, rot) = flight.start_pose();
     sim.start_at(
         RigidBodyState {
@@ -44,9 +63,9 @@ pub fn fly(
     let mut completed = false;
     while (sim.time_us() as f64) * 1e-6 <= flight.time_limit_s {
         let t_us = sim.time_us();
-        let cmd = flight.command(t_us, sim.estimate().as_ref());
+        let cmd = flight.command(t_us, sim.estimate().as_ref(), sim.healthy());
         if cmd.done {
-            completed = true;
+            completed = cmd.completed;
             rec.touchdown(sim.plant().state().pos_m);
             // The mission may end with the motors off just above the floor
             // (motors_off_height_m): keep stepping, motors off, until the
@@ -58,13 +77,14 @@ pub fn fly(
             }
             break;
         }
-        if !cmd.motors_on {
-            rec.touchdown(sim.plant().state().pos_m);
-        }
         if cmd.hold_integrators {
             sim.reset_controller();
         }
-        let mut tick = sim.tick(&cmd.setpoint, cmd.motors_on);
+        let mut tick = if cmd.descend_blind {
+            sim.tick_blind_descent()
+        } else {
+            sim.tick(&cmd.setpoint, cmd.motors_on)
+        };
         tick.phase = Some(cmd.phase);
         on_tick(&tick);
         rec.push(
@@ -76,7 +96,7 @@ pub fn fly(
         );
     }
     Ok(rec.report(
-        &file.name,
+        mission.name(),
         &cfg.autopilot.controller.to_string(),
         seed,
         sim.time_us(),

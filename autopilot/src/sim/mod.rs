@@ -6,6 +6,5 @@
 pub mod closed_loop;
 pub mod fly;
 pub mod repro;
-pub mod stats;
 
 pub use closed_loop::{ClosedLoop, SetupError, Tick};

@@ -15,7 +15,7 @@
 //! e = desired − actual (ground truth), as in the paper's tables.
 
 use super::closed_loop::{ClosedLoop, SetupError};
-use super::stats::ErrorStats;
+use crate::analysis::stats::ErrorStats;
 use crate::config::Config;
 use crate::control::{ControllerKind, ReferenceMode};
 use mission::{FlatOutput, Trajectory};

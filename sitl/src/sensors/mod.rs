@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 pub use imu::{ImuModel, ImuNoise, ImuSample};
 pub use mocap::{MocapAttitude, MocapModel, MocapNoise, MocapSample};
 
-use crate::config::{check_non_negative, check_positive, sensor_period_us, ConfigError};
+use crate::checks::{check_non_negative, check_positive, sensor_period_us, ConfigError};
 use crate::plant::Plant;
 
 /// Sensor rates and noise. Variances are those of Table 3 where the paper gives one.

@@ -141,7 +141,7 @@ pub fn execute(gcs: &mut Gcs, peer: PeerId, cmd: &CommandIn, v: &mut Vehicle) ->
 /// still second after arming to say "landed" again).
 fn on_floor(v: &Vehicle) -> bool {
     match v.est {
-        Some(e) => e.pos_m.z - v.commander.home_m().z < crate::flight::LandDetector::AIRBORNE_M,
+        Some(e) => e.pos_m.z - v.commander.home_m().z < crate::commander::LandDetector::AIRBORNE_M,
         None => v.commander.landed(),
     }
 }

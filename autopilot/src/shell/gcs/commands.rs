@@ -703,7 +703,7 @@ fn storage(gcs: &mut Gcs, action: f32, v: &mut Vehicle) -> (MavResult, Option<St
                     ..Default::default()
                 },
                 // The profile's defaults (px4-sitl's fence, take-off height).
-                v.params.config().profile.extra_defaults(),
+                crate::params::ExtraParams::for_profile(v.params.config().profile),
             );
             reload(v);
             gcs.log_event(v.t_us, "PARAMS reset to defaults");

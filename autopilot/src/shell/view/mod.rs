@@ -264,7 +264,12 @@ pub fn serve_replay(
 /// once a landing set-point reaches the floor). The real flight's transfer and
 /// landing point depend on where the vehicle is, so this is the plan; the page
 /// also draws the set-points as flown.
-pub fn planned_path(file: &mission::MissionFile) -> Vec<[f64; 3]> {
+/// An item mission's path is not drawn ahead (its legs are built by the
+/// commander at take-off); the flown set-points are.
+pub fn planned_path(mission: &mission::Mission) -> Vec<[f64; 3]> {
+    let mission::Mission::Plan(file) = mission else {
+        return Vec::new();
+    };
     let Ok(mut runner) = file.runner() else {
         return Vec::new();
     };
@@ -274,7 +279,7 @@ pub fn planned_path(file: &mission::MissionFile) -> Vec<[f64; 3]> {
         vel_mps: qball::Vec3::zeros(),
         landed: true,
     };
-    let limit_s = runner.climb_duration_s() + runner.transfer_duration_s() + 600.0;
+    let limit_s = runner.time_limit_s();
     let mut out = Vec::new();
     let mut t = 0.0;
     while t < limit_s {
@@ -364,7 +369,7 @@ mod tests {
             "/../mission/missions/appendix-b-lissajous.toml"
         ))
         .unwrap();
-        let p = planned_path(&file);
+        let p = planned_path(&file.into());
         assert!(p.len() > 100, "{} points", p.len());
         let top = p.iter().map(|q| q[2]).fold(f64::MIN, f64::max);
         // Appendix B flies at about 1 m; the path starts and ends on the floor.

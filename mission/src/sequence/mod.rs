@@ -7,11 +7,13 @@
 //! [`VehicleObs`] and mission time, with no clocks and no I/O.
 //!
 //! An Appendix B plan is the three legs `[Takeoff, Track, Land]`
-//! ([`Sequence::from_plan`]), and [`crate::MissionRunner`] runs exactly that.
+//! ([`Sequence::from_plan`]), flown from rest by [`SequenceRunner::for_plan`].
 
 use crate::flat::{FlatOutput, Trajectory};
-use crate::plan::{LandSpec, Phase, Plan, TakeoffSpec, TrackSpec, TransferMode, TransferSpec};
-use crate::runner::VehicleObs;
+use crate::legs::{
+    validate_land, LandSpec, Phase, TakeoffSpec, TrackSpec, TransferMode, TransferSpec, VehicleObs,
+};
+use crate::plan::Plan;
 use crate::trajectory::TrajectorySpec;
 use crate::transfer::{Transfer, QUINTIC_PEAK_SPEED};
 use crate::validate::{finite, non_negative, positive, PlanError};
@@ -305,6 +307,28 @@ const MAX_STAGES_PER_LEG: usize = 4;
 /// track (a 10,000 s track at 20 Hz).
 pub const MAX_PLANNED_SAMPLES: usize = 200_000;
 
+/// A sequence key (`legs[1].transfer.max_speed_mps`) as the plan's mission
+/// file spells it (`plan.transfer.max_speed_mps`), so errors read the same
+/// whichever layer found them. The legs are those of [`Sequence::from_plan`].
+fn plan_key(e: PlanError) -> PlanError {
+    const LEG_TO_PLAN: [(&str, &str); 5] = [
+        ("legs[0].", "plan.takeoff."),
+        ("legs[1].transfer.", "plan.transfer."),
+        ("legs[1].track.", "plan.track."),
+        ("legs[2].spec.", "plan.land."),
+        ("legs[2].transfer.", "plan.transfer."),
+    ];
+    let key = LEG_TO_PLAN
+        .iter()
+        .find_map(|(leg, plan)| e.key.strip_prefix(leg).map(|rest| format!("{plan}{rest}")))
+        .unwrap_or_else(|| e.key.clone());
+    PlanError { key, ..e }
+}
+
+/// Slack on top of a sequence's planned time in [`SequenceRunner::time_limit_s`], s:
+/// two minutes covers every settle timeout and a landing from the 3 m fence.
+pub const TIME_LIMIT_SLACK_S: f64 = 120.0;
+
 impl SequenceRunner {
     /// Validate every leg (errors name the leg: `legs[2].hold_s`,
     /// `legs[1].track.duration_s`), build every leg's path and start leg 0 at
@@ -345,6 +369,51 @@ impl SequenceRunner {
             stage,
             last_t_s: t0_s,
         })
+    }
+
+    /// The Appendix B `plan` flown from rest at `start_pos_m` with heading
+    /// `start_yaw_rad`: [`Sequence::from_plan`] started at t = 0. Validates the
+    /// plan ([`Plan::validate`]); errors name the key as the mission file
+    /// spells it (`plan.transfer.max_speed_mps`), whichever layer found them.
+    pub fn for_plan(
+        plan: &Plan,
+        start_pos_m: Vector3<f64>,
+        start_yaw_rad: f64,
+    ) -> Result<Self, PlanError> {
+        plan.validate(&start_pos_m)?;
+        finite("start_yaw_rad", start_yaw_rad)?;
+        let start = FlatOutput::hold(start_pos_m, start_yaw_rad);
+        Self::new(Sequence::from_plan(plan), start, 0.0).map_err(plan_key)
+    }
+
+    /// A generous bound on how long the sequence runs, s from its start: every
+    /// path, track, hover and finite hold as planned, one settle timeout per
+    /// settling leg, the stepwise descents from the highest planned point,
+    /// plus [`TIME_LIMIT_SLACK_S`]. A flight still running then has hung.
+    pub fn time_limit_s(&self) -> f64 {
+        let top = self
+            .legs
+            .iter()
+            .map(|c| c.end.pos_m.z.max(c.start.pos_m.z))
+            .fold(0.0_f64, f64::max);
+        let planned: f64 = self
+            .legs
+            .iter()
+            .map(|c| {
+                let path = c.kind.path().map_or(0.0, |p| p.duration_s());
+                path + match &c.kind {
+                    Kind::Settle {
+                        timeout_s, hold_s, ..
+                    } => timeout_s + if hold_s.is_finite() { *hold_s } else { 0.0 },
+                    Kind::Track { duration_s, .. } => *duration_s,
+                    Kind::Land { spec, .. } => {
+                        ((top - spec.final_height_m).max(0.0) / spec.step_m).ceil()
+                            * spec.step_interval_s
+                    }
+                }
+            })
+            .sum();
+        planned + TIME_LIMIT_SLACK_S
     }
 
     /// Every set-point position the legs' paths and tracks pass through,
@@ -474,7 +543,7 @@ impl SequenceRunner {
 
     /// Duration of leg `leg`'s path (climb or transfer: the quintic's, or
     /// `settle_s` in step mode), s; `None` for a leg without one.
-    pub(crate) fn path_duration_s(&self, leg: usize) -> Option<f64> {
+    pub fn path_duration_s(&self, leg: usize) -> Option<f64> {
         self.legs
             .get(leg)
             .and_then(|c| c.kind.path())
@@ -844,24 +913,5 @@ fn validate_track(key: &str, track: &TrackSpec) -> Result<(), PlanError> {
     Ok(())
 }
 
-/// The landing's rules (shared with [`crate::Plan::validate`]). The heights
-/// may lie below the floor: a last set-point under it presses the vehicle
-/// onto the floor so the land detector, not the height cut-off, ends the
-/// descent (what `autopilot`'s modes do).
-pub(crate) fn validate_land(key: &str, l: &LandSpec) -> Result<(), PlanError> {
-    non_negative(&format!("{key}.prediction_s"), l.prediction_s)?;
-    positive(&format!("{key}.step_m"), l.step_m)?;
-    positive(&format!("{key}.step_interval_s"), l.step_interval_s)?;
-    finite(&format!("{key}.final_height_m"), l.final_height_m)?;
-    finite(&format!("{key}.motors_off_height_m"), l.motors_off_height_m)?;
-    if l.motors_off_height_m <= l.final_height_m {
-        // Otherwise a vehicle resting at the final set-point would never
-        // satisfy z < motors_off_height_m and only `landed` could end it.
-        return Err(PlanError::new(
-            format!("{key}.motors_off_height_m"),
-            "must be > final_height_m",
-            l.motors_off_height_m,
-        ));
-    }
-    Ok(())
-}
+#[cfg(test)]
+mod plan_tests;
