@@ -308,20 +308,24 @@ enum Cmd {
     /// Planner), `--format plan` a QGroundControl `.plan` (docs/mavlink.md
     /// "Mission files").
     MissionItems {
-        /// Mission file (TOML).
+        /// Mission file (TOML, either form: an Appendix B plan or items).
         mission: PathBuf,
         #[arg(long, value_enum, default_value = "json")]
         format: ItemsFormat,
     },
     /// A ground station's mission file (QGC WPL 110 `.waypoints`/`.txt`, or
-    /// QGroundControl `.plan`) checked and converted: to the TOML mission
-    /// (Appendix B form: take-off, track, land), or to the MISSION_ITEM_INT
-    /// list as JSON (any mission the vehicle flies).
+    /// QGroundControl `.plan`) checked and converted: to a TOML mission (the
+    /// Appendix B plan form when the items are take-off, track, land; any
+    /// other flyable list as the items form), or to the MISSION_ITEM_INT
+    /// list as JSON.
     MissionFile {
         /// The file (format by extension).
         file: PathBuf,
         #[arg(long, value_enum, default_value = "toml")]
         format: FileOut,
+        /// Write to this file instead of standard output.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
     },
     /// Show the effective configuration.
     Config {
@@ -646,11 +650,18 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::MissionItems { mission, format } => {
-            let file = mission::MissionFile::from_path(&mission).map_err(|e| e.to_string())?;
+            let m = mission::Mission::from_path(&mission).map_err(|e| e.to_string())?;
+            let (items, home) = match &m {
+                mission::Mission::Plan(file) => (mission::items::from_plan(file), file.start_m),
+                mission::Mission::Items(file) => (
+                    file.items()
+                        .map_err(|e| format!("{}: {e}", mission.display()))?,
+                    file.start_m,
+                ),
+            };
             match format {
                 ItemsFormat::Json => {
-                    let items = mission::items::from_plan(&file);
-                    out!("{}", items_json(&items, &cfg, file.start_m[2])?);
+                    out!("{}", items_json(&items, &cfg, home[2])?);
                 }
                 ItemsFormat::QgcWpl | ItemsFormat::Plan => {
                     let f = if matches!(format, ItemsFormat::Plan) {
@@ -658,13 +669,17 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
                     } else {
                         mission::formats::Format::Wpl
                     };
-                    let fm = autopilot::mission_files::mission_to_file(&file, &cfg.gcs.origin);
+                    let fm = autopilot::mission_files::to_file(&items, &cfg.gcs.origin, home);
                     out_part!("{}", f.write(&fm));
                 }
             }
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::MissionFile { file, format } => {
+        Cmd::MissionFile {
+            file,
+            format,
+            output,
+        } => {
             let Some(f) = mission::formats::Format::of_path(&file) else {
                 return Err(format!(
                     "{}: extension not known (.waypoints, .txt: QGC WPL 110; .plan: QGroundControl)",
@@ -675,21 +690,30 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             let origin = cfg.gcs.origin;
             autopilot::mission_files::check_flyable(&fm, &origin)
                 .map_err(|e| format!("{}: {e}", file.display()))?;
-            match format {
+            let text = match format {
+                // The Appendix B plan form where the items have it, else the
+                // items form (what `fly` flies the file as: load_mission).
                 FileOut::Toml => {
-                    let m = autopilot::mission_files::file_to_mission(&fm, &origin, &name)
-                        .map_err(|e| {
-                            format!(
-                                "{}: flyable, but not an Appendix B plan (take-off, track, land): {e}; --format json lists its items",
-                                file.display()
-                            )
-                        })?;
-                    out_part!("{}", toml::to_string(&m).map_err(|e| e.to_string())?);
+                    match autopilot::mission_files::file_to_mission(&fm, &origin, &name) {
+                        Ok(m) => toml::to_string(&m).map_err(|e| e.to_string())?,
+                        Err(_) => {
+                            let (items, home) = autopilot::mission_files::from_file(&fm, &origin)
+                                .map_err(|e| format!("{}: {e}", file.display()))?;
+                            let f = mission::ItemsFile::from_items(&name, &items, home);
+                            toml::to_string(&f).map_err(|e| e.to_string())?
+                        }
+                    }
                 }
                 FileOut::Json => {
                     let (items, home) = autopilot::mission_files::from_file(&fm, &origin)?;
-                    out!("{}", items_json(&items, &cfg, home[2])?);
+                    format!("{}\n", items_json(&items, &cfg, home[2])?)
                 }
+            };
+            match output {
+                Some(path) => {
+                    std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?
+                }
+                None => out_part!("{}", text),
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -77,13 +77,12 @@ fn mission_file_reads_back_the_toml_and_the_samples() {
             .map(|r| r["command"].as_u64().unwrap_or(0))
             .collect();
         assert_eq!(got, commands, "{sample}: the items after home");
-        // Not an Appendix B plan: no TOML form, said so, exit 2 (an error).
+        // Not an Appendix B plan: the TOML items form, the same commands.
         let (code, out, err) = run(&["mission-file", &path]);
-        assert_eq!(code, 2, "{sample}");
-        assert!(
-            out.is_empty() && err.contains("not an Appendix B plan"),
-            "{err}"
-        );
+        assert_eq!(code, 0, "{sample}: {err}");
+        let got: Vec<u16> = toml_items(&out).iter().map(|i| i.command).collect();
+        let want: Vec<u16> = commands.iter().map(|&c| c as u16).collect();
+        assert_eq!(got, want, "{sample}: the TOML items");
     }
 }
 
@@ -286,5 +285,88 @@ fn samples_fly_from_the_floor(f: Flavour) {
             off < 0.1 && last.z.abs() < 0.05,
             "{sample}: landed at {last:?}"
         );
+    }
+}
+
+/// The items of an items-form TOML mission, as parsed.
+fn toml_items(text: &str) -> Vec<mission::Item> {
+    match mission::Mission::from_toml_str(text).expect("TOML mission") {
+        mission::Mission::Items(f) => f.items().expect("items"),
+        mission::Mission::Plan(p) => panic!("the plan form, not items: {}", p.name),
+    }
+}
+
+/// A hand-made sample → `mission-file -o x.toml` (the items form) →
+/// `mission-items x.toml --format` the same format → `mission-file` again:
+/// the same items within f32 (relative 1e-6; 1 nm for the positions that
+/// go through the tangent plane twice); and `fly x.toml` flies it to the
+/// landing the file says (the last waypoint for NAV_LAND "here", home for
+/// RTL) within 10 cm.
+#[test]
+fn standard_waypoint_files_round_trip_through_toml_and_fly() {
+    let dir = common::scratch("mission-files-trip");
+    for (sample, format, lands_at) in [
+        ("sample-mission.waypoints", "qgc-wpl", [0.4991, 0.5047]),
+        ("sample-mission.plan", "plan", [0.0, 0.0]),
+    ] {
+        let path = format!("autopilot/tests/data/{sample}");
+        let toml1 = dir.join(format!("{sample}.toml"));
+        let t1 = toml1.display().to_string();
+        let (code, out, err) = run(&["mission-file", &path, "-o", &t1]);
+        assert_eq!(code, 0, "{sample}: {err}");
+        assert!(out.is_empty(), "-o writes the file, not stdout: {out}");
+        let text1 = std::fs::read_to_string(&toml1).expect("x.toml written");
+        let (code, file2, err) = run(&["mission-items", &t1, "--format", format]);
+        assert_eq!(code, 0, "{sample}: {err}");
+        let back = dir.join(format!("back-{sample}"));
+        std::fs::write(&back, file2).expect("write");
+        let (code, text2, err) = run(&["mission-file", &back.display().to_string()]);
+        assert_eq!(code, 0, "{sample}: {err}");
+        let (a, b) = (toml_items(&text1), toml_items(&text2));
+        assert_eq!(a.len(), b.len(), "{sample}");
+        let close = |x: f64, y: f64| {
+            (x.is_nan() && y.is_nan()) || (x - y).abs() <= 1e-6 * x.abs().max(y.abs()) + 1e-9
+        };
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(
+                (x.seq, x.command, x.autocontinue),
+                (y.seq, y.command, y.autocontinue)
+            );
+            assert!(
+                x.params.iter().zip(&y.params).all(|(p, q)| close(*p, *q)),
+                "{sample} item {}: {:?} vs {:?}",
+                x.seq,
+                x.params,
+                y.params
+            );
+            match (x.pos_m, y.pos_m) {
+                (None, None) => {}
+                (Some(p), Some(q)) => assert!(
+                    p.iter().zip(&q).all(|(u, v)| close(*u, *v)),
+                    "{sample} item {}: {p:?} vs {q:?}",
+                    x.seq
+                ),
+                other => panic!("{sample} item {}: {other:?}", x.seq),
+            }
+        }
+
+        let (code, out, err) = run(&[
+            "fly",
+            &t1,
+            "--json",
+            "--log-root",
+            &dir.display().to_string(),
+        ]);
+        assert_eq!(code, 0, "{sample}: fly: {err}");
+        let r: serde_json::Value = serde_json::from_str(&out).expect("fly --json");
+        assert_eq!(r["completed"], true, "{sample}: {out}");
+        assert_eq!(r["crashed"], false, "{sample}: {out}");
+        let td: Vec<f64> = serde_json::from_value(r["touchdown_m"].clone()).expect("touchdown_m");
+        // World frame (x North, y West): the WPL file's last waypoint is
+        // 0.4991 m North, 0.5047 m West of home (-96.7500054° is west).
+        let want = lands_at;
+        let off = (td[0] - want[0]).hypot(td[1] - want[1]);
+        eprintln!("{sample}: fly touched down at {td:?}, {off:.3} m from {want:?}");
+        assert!(off < 0.1, "{sample}: touched down at {td:?}, want {want:?}");
     }
 }
