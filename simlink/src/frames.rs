@@ -33,6 +33,26 @@ pub fn world_from_ned(v: &Vec3) -> Vec3 {
     flip(v)
 }
 
+/// NED → world for the three components of a MAVLink field (a set-point, a
+/// mission item's x, y, z), NaN-preserving: NaN is MAVLink's "not given".
+#[inline]
+pub fn world_from_ned3(v: [f64; 3]) -> [f64; 3] {
+    [v[0], -v[1], -v[2]]
+}
+
+/// ENU (x East, y North, z Up; MAV_FRAME_LOCAL_ENU) → world (x N, y W, z Up),
+/// NaN-preserving.
+#[inline]
+pub fn world_from_enu3(v: [f64; 3]) -> [f64; 3] {
+    [v[1], -v[0], v[2]]
+}
+
+/// World → ENU, the inverse of [`world_from_enu3`].
+#[inline]
+pub fn enu3_from_world(v: [f64; 3]) -> [f64; 3] {
+    [-v[1], v[0], v[2]]
+}
+
 /// Paper body (x fwd, y left, z up) → FRD.
 #[inline]
 pub fn frd_from_body(v: &Vec3) -> Vec3 {
@@ -138,6 +158,25 @@ pub use qball::geo::GeoOrigin;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn component_conversions_round_trip_and_keep_nan() {
+        let v = [1.5, -2.25, 3.0];
+        assert_eq!(world_from_ned3(world_from_ned3(v)), v);
+        assert_eq!(enu3_from_world(world_from_enu3(v)), v);
+        assert_eq!(world_from_enu3(enu3_from_world(v)), v);
+        let w = world_from_ned3(v);
+        let as_vec = world_from_ned(&Vec3::from(v));
+        assert_eq!(
+            w,
+            [as_vec.x, as_vec.y, as_vec.z],
+            "same flip as the vector form"
+        );
+        // East 1 m, north 2 m, up 3 m is world (2, -1, 3): y points west.
+        assert_eq!(world_from_enu3([1.0, 2.0, 3.0]), [2.0, -1.0, 3.0]);
+        let n = world_from_ned3([f64::NAN, 1.0, f64::NAN]);
+        assert!(n[0].is_nan() && n[2].is_nan() && n[1] == -1.0);
+    }
     use approx::assert_relative_eq;
     use proptest::prelude::*;
     use qball::so3;

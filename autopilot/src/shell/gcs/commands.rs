@@ -771,8 +771,7 @@ pub fn offboard_target(
             }
         }
     }
-    // NED → world flips y and z, NaN-preserving.
-    let world = |v: [f64; 3]| [v[0], -v[1], -v[2]];
+    let world = simlink::frames::world_from_ned3;
     let (pos, vel, acc) = match s.coordinate_frame {
         MavFrame::MAV_FRAME_LOCAL_NED => (world(pos_ned), world(vel_ned), world(acc_ned)),
         MavFrame::MAV_FRAME_BODY_NED => {

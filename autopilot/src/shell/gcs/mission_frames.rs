@@ -150,11 +150,11 @@ pub fn item_from_wire(m: &MISSION_ITEM_INT_DATA, r: &FrameRef) -> Result<Item, F
         }
         Kind::LocalNed => {
             let (n, e) = (f64::from(m.x) / M_E4, f64::from(m.y) / M_E4);
-            Some([n, -e, -z])
+            Some(simlink::frames::world_from_ned3([n, e, z]))
         }
         Kind::LocalEnu => {
             let (e, n) = (f64::from(m.x) / M_E4, f64::from(m.y) / M_E4);
-            Some([n, -e, z])
+            Some(simlink::frames::world_from_enu3([e, n, z]))
         }
     };
     Ok(Item {

@@ -811,50 +811,37 @@ pub fn plan_id(items: &[MISSION_ITEM_INT_DATA]) -> u32 {
     if items.is_empty() {
         return 0;
     }
-    let mut crc = Crc32::new();
+    // CRC-32 as zlib computes it (IEEE 802.3, reflected), from crc-any, which
+    // mavlink already links for its own checksums.
+    let mut crc = crc_any::CRCu32::crc32();
     for it in items {
         for f in [it.param1, it.param2, it.param3, it.param4, it.z] {
-            crc.update(&f.to_bits().to_le_bytes());
+            crc.digest(&f.to_bits().to_le_bytes());
         }
-        crc.update(&it.x.to_le_bytes());
-        crc.update(&it.y.to_le_bytes());
-        crc.update(&it.seq.to_le_bytes());
-        crc.update(&(it.command as u16).to_le_bytes());
-        crc.update(&[it.frame as u8, it.autocontinue]);
+        crc.digest(&it.x.to_le_bytes());
+        crc.digest(&it.y.to_le_bytes());
+        crc.digest(&it.seq.to_le_bytes());
+        crc.digest(&(it.command as u16).to_le_bytes());
+        crc.digest(&[it.frame as u8, it.autocontinue]);
     }
-    match crc.finish() {
+    match crc.get_crc() {
         0 => 1,
         id => id,
-    }
-}
-
-/// Bitwise CRC-32 (IEEE 802.3, reflected, as zlib): missions are tens of
-/// items, so a table buys nothing.
-struct Crc32(u32);
-
-impl Crc32 {
-    fn new() -> Self {
-        Self(0xffff_ffff)
-    }
-
-    fn update(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= u32::from(b);
-            for _ in 0..8 {
-                let mask = (self.0 & 1).wrapping_neg();
-                self.0 = (self.0 >> 1) ^ (0xedb8_8320 & mask);
-            }
-        }
-    }
-
-    fn finish(&self) -> u32 {
-        !self.0
     }
 }
 
 #[cfg(test)]
 #[allow(deprecated)] // legacy MISSION_ITEM / MISSION_REQUEST
 mod tests {
+    #[test]
+    fn plan_ids_are_zlib_crc32() {
+        // The check value of CRC-32/ISO-HDLC (zlib's crc32): ids computed
+        // before the crate replaced the hand-written loop are unchanged.
+        let mut crc = crc_any::CRCu32::crc32();
+        crc.digest(b"123456789");
+        assert_eq!(crc.get_crc(), 0xcbf4_3926);
+    }
+
     use super::*;
     use mavlink::dialects::common::{MavCmd, MavFrame, MISSION_ITEM_DATA};
 
