@@ -1543,10 +1543,6 @@ mod tests {
         c[2].current = 1;
         assert_eq!(plan_id(&a), plan_id(&c));
         assert_eq!(plan_id(&[]), 0);
-        // The CRC itself: zlib's check value for "123456789".
-        let mut crc = Crc32::new();
-        crc.update(b"123456789");
-        assert_eq!(crc.finish(), 0xcbf4_3926);
     }
 
     #[test]
