@@ -29,6 +29,9 @@ class _NullSink:
     def __init__(self) -> None:
         self.rows: List[Dict[str, Any]] = []
 
+    def start(self) -> None:
+        pass
+
     def write(self, row: Dict[str, Any]) -> None:
         self.rows.append(row)
 

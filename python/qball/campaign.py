@@ -460,16 +460,25 @@ class _RowSink:
         self.fh, self.total, self.n, self.failed, self.errors = fh, total, initial, 0, 0
         self.progress, self.t0, self.initial = progress, time.monotonic(), initial
         self.bar = None
-        if progress:
+        self.started = False
+
+    def start(self) -> None:
+        """Starts the clock and the bar: when the backend is ready (after a Ray start-up,
+        which would otherwise count in the flights/s and the ETA)."""
+        if self.started:
+            return
+        self.started, self.t0 = True, time.monotonic()
+        if self.progress:
             try:
                 from tqdm import tqdm
 
-                self.bar = tqdm(total=total, initial=initial, unit="flight", file=sys.stderr,
+                self.bar = tqdm(total=self.total, initial=self.initial, unit="flight", file=sys.stderr,
                                 mininterval=0.5, smoothing=0.1, dynamic_ncols=True)
             except ModuleNotFoundError:
                 self.bar = None
 
     def write(self, row: Dict[str, Any]) -> None:
+        self.start()
         self.fh.write(json.dumps(row, sort_keys=True) + "\n")
         self.fh.flush()
         self.n += 1
@@ -493,6 +502,7 @@ class _RowSink:
 
 
 def _run_local(todo: List[Dict[str, Any]], workers: int, sink: _RowSink) -> None:
+    sink.start()
     pool = cf.ThreadPoolExecutor(workers)
     futures = [pool.submit(fly_one, f) for f in todo]
     written = set()
@@ -542,6 +552,7 @@ def _run_ray(todo: List[Dict[str, Any]], address: str, workers: Optional[int], s
         # A task whose worker dies is run again (max_retries): flights are deterministic,
         # so the retry gives the same rows.
         task = ray.remote(num_cpus=1, max_retries=3)(fly_shard)
+        sink.start()
         pending = [task.remote(todo[i:i + size]) for i in range(0, len(todo), size)]
         try:
             while pending:
