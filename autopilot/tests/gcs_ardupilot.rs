@@ -144,9 +144,17 @@ fn identity_modes_and_parameters() {
         Some(MavMessage::AUTOPILOT_VERSION(a)) => a.capabilities,
         _ => panic!("no AUTOPILOT_VERSION"),
     };
-    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT));
-    assert!(caps
-        .contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT));
+    // ArduPilot's set (GCS_MAVLINK::capabilities) less what is not here
+    // (FTP, terrain, flight termination, compass calibration), exactly.
+    use MavProtocolCapability as C;
+    let want = C::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+        | C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+        | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        | C::MAV_PROTOCOL_CAPABILITY_MAVLINK2;
+    assert_eq!(caps, want, "AUTOPILOT_VERSION capabilities");
 
     // Parameters as in PX4's flavour, integers C-cast: CTRL_TYPE is 0 (LARS).
     let mut id = [0u8; 16];
@@ -260,14 +268,42 @@ fn guided_takeoff_targets_and_land() {
         g.full_texts()
     );
 
+    // SET_POSITION_TARGET_GLOBAL_INT (DroneKit's simple_goto, relative
+    // altitude): world (0.3, 0, 1) m, NED (0.3, 0, -1); one message, held.
+    let (lat, lon, _) = origin.to_geodetic(&qball::Vec3::new(0.3, 0.0, 0.0));
+    g.send(&MavMessage::SET_POSITION_TARGET_GLOBAL_INT(
+        SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            lat_int: (lat * 1e7).round() as i32,
+            lon_int: (lon * 1e7).round() as i32,
+            alt: 1.0,
+            type_mask: PositionTargetTypemask::from_bits_truncate(0b1101_1111_1000),
+            coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            target_system: g.system_id,
+            target_component: 1,
+            ..Default::default()
+        },
+    ));
+    // 1e-7° is 1.1 cm: 5 cm holds it.
+    assert!(
+        wait_at(&mut g, [0.3, 0.0, -1.0], 0.05, secs(15.0)).is_some(),
+        "no arrival at the GLOBAL_INT target; {:?}",
+        g.full_texts()
+    );
+    g.pump(secs(2.0));
+    let p = g.local_position().expect("position");
+    assert!(
+        (p.x - 0.3).abs() < 0.05 && p.y.abs() < 0.05 && (p.z + 1.0).abs() < 0.05,
+        "GLOBAL_INT target not held: {p:?}"
+    );
+
     // LAND: down and disarmed.
     assert_eq!(mode(&mut g, LAND), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert!(wait_disarmed(&mut g, secs(30.0)), "{:?}", g.full_texts());
     let p = g.local_position().expect("position");
     assert!(p.z.abs() < 0.05, "landed at z {}", p.z);
     assert!(
-        (p.y + 0.3).abs() < 0.1,
-        "landed below the guided point: {p:?}"
+        (p.x - 0.3).abs() < 0.1 && p.y.abs() < 0.1,
+        "landed below the last target: {p:?}"
     );
 }
 
