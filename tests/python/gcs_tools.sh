@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Create (or reuse) .venv-gcs with MAVSDK-Python and MAVProxy for check_mavsdk.py and
-# check_mavproxy.sh. Apart from .venv (scripts/venv.sh) so the test venv stays small.
+# Create (or reuse) .venv-gcs with MAVSDK-Python (check_mavsdk.py) and MAVProxy (console
+# only, --no-deps; to try by hand: CI's test_mavproxy.py uses the one in .venv). Apart
+# from .venv (scripts/venv.sh) so the test venv stays small.
 # Idempotent: a stamp file holds the hash of what was installed and the interpreter.
 set -euo pipefail
 cd "$(dirname "$0")/../.."

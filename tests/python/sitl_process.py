@@ -1,7 +1,7 @@
 """`autopilot sitl` as a child process: start it with a GCS peer, stop it for sure.
 
 No third-party imports, so the pymavlink helper (vehicle.py) and the MAVSDK/MAVProxy
-checks (check_mavsdk.py, check_mavproxy.sh) share it.
+checks (check_mavsdk.py) share it.
 
     p = SitlProcess(gcs_port=14540, speed=2).start()
     ...
@@ -214,7 +214,7 @@ class SitlProcess:
 
 if __name__ == "__main__":
     # `python sitl_process.py PORT [SPEED]`: run a vehicle sending to 127.0.0.1:PORT until
-    # Ctrl-C or stdin closes (check_mavproxy.sh uses this).
+    # Ctrl-C or stdin closes (a shell script holding a fifo can stop it so).
     port = int(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1] != "-" else None
     speed = sys.argv[2] if len(sys.argv) > 2 else "2"
     p = SitlProcess(gcs_port=port, speed=speed).start()

@@ -5,6 +5,9 @@ vehicle's TCP server, the way an ArduCopter user types them; a second link (pyma
 UDP, vehicle.py) watches HEARTBEAT and LOCAL_POSITION_NED and asserts what the vehicle
 did, on simulation time:
 
+0. the parameter list downloads (as many as the vehicle has), `param show` prints a REAL32
+   and an INT32 value (C-cast: GF_ACTION 1, not PX4's bytewise 1.4e-45), `param set`
+   changes a gain on the vehicle and back (read on the watcher);
 1. `wp load` the hand-made QGC WPL sample (take-off 1 m, two waypoints, land), `wp list`,
    `mode guided`, `arm throttle`, `mode auto`: the waypoints are reached, the vehicle lands
    at the last one and disarms;
@@ -19,6 +22,7 @@ pyserial is the one module the console needs besides pymavlink.
 
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -89,6 +93,16 @@ class MavProxy:
             time.sleep(0.2)
         raise AssertionError(f"MAVProxy never printed {needle!r}; output:\n{self.output()[-3000:]}")
 
+    def wait_regex(self, pattern: str, timeout: float) -> re.Match:
+        end = time.monotonic() + timeout
+        rx = re.compile(pattern, re.MULTILINE)
+        while time.monotonic() < end:
+            m = rx.search(self.output())
+            if m:
+                return m
+            time.sleep(0.2)
+        raise AssertionError(f"MAVProxy never printed /{pattern}/; output:\n{self.output()[-3000:]}")
+
     def stop(self) -> None:
         if self.proc.poll() is None:
             try:
@@ -142,6 +156,20 @@ def test_mavproxy_flies_wp_load_auto_guided_land_and_rtl(vehicles, tmp_path):
     mp = MavProxy(v.process.tcp_port, v.sysid, tmp_path)
     try:
         mp.wait_output("Detected vehicle", 30)
+        # 0. Parameters (what the manual check_mavproxy.sh did).
+        count = v._param_read("LARS_X_K1").param_count
+        got = int(mp.wait_regex(r"Received (\d+) parameters", 30).group(1))
+        assert got == count, f"MAVProxy received {got} parameters, the vehicle has {count}"
+        mp.send("param show LARS_X_K1")
+        mp.wait_regex(r"^(.*> )?LARS_X_K1\s+3(\.0+)?\s*$", 10)
+        mp.send("param show GF_ACTION")
+        mp.wait_regex(r"^(.*> )?GF_ACTION\s+1(\.0+)?\s*$", 10)
+        for value in (3.5, 3.0):
+            mp.send(f"param set LARS_X_K1 {value}")
+            end = time.monotonic() + 10
+            while abs(v.param_get("LARS_X_K1") - value) > 1e-6:
+                assert time.monotonic() < end, f"param set LARS_X_K1 {value} never reached the vehicle"
+                time.sleep(0.2)
         # 1. wp load -> AUTO -> landed and disarmed at the last waypoint.
         mp.send(f"wp load {SAMPLE}")
         v.wait_until("MISSION_CURRENT", lambda m: m.total == 5, timeout=20, what="a 5-row mission (home + 4)")
