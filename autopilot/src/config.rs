@@ -2,7 +2,7 @@
 //! `sitl` crate) and the autopilot (`autopilot`). Defaults are the paper's values;
 //! unknown keys are errors; `validate` names the offending key.
 
-use crate::control::{ControllerKind, LarsConfig, RgtcConfig};
+use crate::control::{ControllerKind, LarsConfig, RgtcConfig, ShapingConfig};
 use crate::estimator::EstimatorConfig;
 use qball::Airframe;
 use serde::{Deserialize, Serialize};
@@ -21,6 +21,8 @@ pub struct AutopilotConfig {
     pub lars: LarsConfig,
     /// RGTC parameters (Table 2) and limits.
     pub rgtc: RgtcConfig,
+    /// Set-point shaping between the commander and either controller (issue 12).
+    pub shaping: ShapingConfig,
     /// State estimator.
     pub estimator: EstimatorConfig,
     /// The model the controllers believe: nominal (26).
@@ -34,6 +36,7 @@ impl Default for AutopilotConfig {
             controller: ControllerKind::Lars,
             lars: LarsConfig::default(),
             rgtc: RgtcConfig::default(),
+            shaping: ShapingConfig::default(),
             estimator: EstimatorConfig::default(),
             airframe: Airframe::default(),
         }
@@ -53,6 +56,9 @@ impl AutopilotConfig {
         }
         self.lars.validate().map_err(|e| format!("autopilot.{e}"))?;
         self.rgtc.validate().map_err(|e| format!("autopilot.{e}"))?;
+        self.shaping
+            .validate()
+            .map_err(|e| format!("autopilot.{e}"))?;
         self.estimator
             .validate()
             .map_err(|e| format!("autopilot.{e}"))?;

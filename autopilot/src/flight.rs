@@ -63,7 +63,8 @@ impl LandDetector {
     /// Choices: far outside the motion capture's 1 mm noise and the fused velocity's
     /// ~1 cm/s, far inside a hover 10 cm up.
     const HEIGHT_M: f64 = 0.03;
-    /// The mission commander's height band, m: 6 mm. Its landing ends on a
+    /// The height band of both commanders (the mission's and, since issue 12,
+    /// the ground station's), m: 6 mm. Its landing ends on a
     /// set-point on the floor with motion capture, so the vehicle gets there;
     /// cutting the motors 2-3 cm up (the 3 cm band) dropped it at 0.5-0.55 m/s
     /// (measured once the fall was flown to the floor, issue 12), from 6 mm at
@@ -234,7 +235,15 @@ pub struct WholeFlight {
     /// Take-off phase: largest true height above the hover set-point, m (≥ 0).
     pub takeoff_overshoot_m: f64,
     /// Take-off phase: largest true tilt (angle of body z from world z), deg.
+    /// It includes the tilt the airframe hovers at: the actual model's tilted
+    /// rotors (29) need ~4° (default) to ~5° (perturbed) to hover in place.
     pub takeoff_peak_tilt_deg: f64,
+    /// Take-off phase: largest angle of body z from its direction in the
+    /// hover that ends the take-off (the mean over its last
+    /// [`HOVER_REFERENCE_S`]), deg: how far the vehicle pitched and rolled
+    /// away from the attitude it hovers at. Issue 12's "tilt ≤ 5° until the
+    /// climb is done" is asserted on this (docs/results.md).
+    pub takeoff_tilt_excursion_deg: f64,
     /// Transfer and track phases, while the height set-point holds (steps,
     /// hovers, level circles): largest true height below it, m (≥ 0).
     pub step_height_dip_m: f64,
@@ -250,6 +259,9 @@ pub struct WholeFlight {
     /// a flight that never did is not `completed`, even if its mission ran out.
     pub lifted_off: bool,
 }
+
+/// The end of the take-off phase over which its hover attitude is averaged, s.
+pub const HOVER_REFERENCE_S: f64 = 1.0;
 
 /// Accumulates per-phase errors e = set-point − truth.
 #[derive(Debug, Default)]
@@ -270,19 +282,22 @@ pub struct Recorder {
     on_floor: bool,
     floor_contacts: u32,
     last_sp_z_m: Option<f64>,
+    /// Take-off phase: (time, true body z in the world) per tick.
+    takeoff_body_z: Vec<(u64, Vec3)>,
 }
 
 impl Recorder {
     /// One tick: the phase and set-point flown from `t_us`, and the true
-    /// position and tilt (rad, body z from world z) then.
+    /// position and body z axis in the world (R e3) then.
     pub fn push(
         &mut self,
         t_us: u64,
         phase: Phase,
         setpoint_m: &Vec3,
         truth_m: &Vec3,
-        truth_tilt_rad: f64,
+        truth_body_z: &Vec3,
     ) {
+        let truth_tilt_rad = truth_body_z.z.clamp(-1.0, 1.0).acos();
         if self.phases.last().is_none_or(|(p, _, _)| *p != phase) {
             self.phases.push((phase, t_us, ErrorStats::default()));
         }
@@ -307,6 +322,7 @@ impl Recorder {
                 self.takeoff_top_m = self.takeoff_top_m.max(truth_m.z);
                 self.takeoff_hover_z_m = self.takeoff_hover_z_m.max(setpoint_m.z);
                 self.takeoff_tilt_rad = self.takeoff_tilt_rad.max(tilt);
+                self.takeoff_body_z.push((t_us, *truth_body_z));
             }
             Phase::Transfer | Phase::Track if holds_height => {
                 self.step_dip_m = self.step_dip_m.max(setpoint_m.z - truth_m.z);
@@ -327,9 +343,39 @@ impl Recorder {
         }
     }
 
+    /// Largest angle (rad) of the take-off's body z from its mean over the
+    /// last [`HOVER_REFERENCE_S`] of the take-off phase (the hover).
+    fn takeoff_excursion_rad(&self) -> f64 {
+        let Some(&(t_end, _)) = self.takeoff_body_z.last() else {
+            return 0.0;
+        };
+        let from = t_end.saturating_sub((HOVER_REFERENCE_S * 1e6) as u64);
+        let hover: Vec3 = self
+            .takeoff_body_z
+            .iter()
+            .filter(|(t, _)| *t >= from)
+            .map(|(_, z)| *z)
+            .sum();
+        let Some(hover) = hover.try_normalize(1e-9) else {
+            return f64::INFINITY;
+        };
+        self.takeoff_body_z
+            .iter()
+            .map(|(_, z)| {
+                let c = z.dot(&hover) / z.norm();
+                if c.is_finite() {
+                    c.clamp(-1.0, 1.0).acos()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// The whole-flight figures so far.
     pub fn whole_flight(&self) -> WholeFlight {
         WholeFlight {
+            takeoff_tilt_excursion_deg: self.takeoff_excursion_rad().to_degrees(),
             takeoff_drift_m: self.takeoff_drift_m,
             takeoff_overshoot_m: (self.takeoff_top_m - self.takeoff_hover_z_m).max(0.0),
             takeoff_peak_tilt_deg: self.takeoff_tilt_rad.to_degrees(),

@@ -655,7 +655,7 @@ table! {
       description: "Simulated battery drain multiplier, for failsafe tests (choice: 1)" }
       => extra_real!(battery_drain_mult);
     { name: "LARS_TILT_RATE", ty: Real32, unit: "1/s", min: 0.05, max: 1e4,
-      description: "LARS largest rate of the commanded tilt ratio (choice: 1.5)" }
+      description: "LARS largest rate of the commanded tilt ratio (choice: 1e4, off: set-point shaping, issue 12)" }
       => cfg_real!(autopilot.lars.tilt_rate_max);
 }
 

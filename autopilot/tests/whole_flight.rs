@@ -64,9 +64,7 @@ fn perturbed(mass_factor: f64) -> Config {
 
 /// The airframes flown: the default actual model (28)-(29), and the perturbed
 /// one with the mass −10 %. Where the envelope ends (docs/results.md): with
-/// the mass unchanged the perturbed vehicle flies every mission but crashes
-/// on some of the 32 steps (seeds 1-3: one crash, 18 floor contacts); with
-/// +5 % or +10 % it does not lift off at all, before issue 12 and after
+/// +10 % the perturbed vehicle does not lift off
 /// (`perturbed_heavy_airframe_is_outside_the_envelope`).
 fn airframes() -> Vec<(&'static str, Config)> {
     vec![
@@ -82,6 +80,7 @@ struct Envelope {
     takeoff_drift_m: f64,
     takeoff_overshoot_m: f64,
     takeoff_tilt_deg: f64,
+    takeoff_excursion_deg: f64,
     mission_dip_m: f64,
     step_dip_m: f64,
     peak_tilt_deg: f64,
@@ -103,6 +102,7 @@ impl Envelope {
         self.takeoff_drift_m = self.takeoff_drift_m.max(w.takeoff_drift_m);
         self.takeoff_overshoot_m = self.takeoff_overshoot_m.max(w.takeoff_overshoot_m);
         self.takeoff_tilt_deg = self.takeoff_tilt_deg.max(w.takeoff_peak_tilt_deg);
+        self.takeoff_excursion_deg = self.takeoff_excursion_deg.max(w.takeoff_tilt_excursion_deg);
         if is_step {
             self.step_dip_m = self.step_dip_m.max(w.step_height_dip_m);
         } else {
@@ -137,6 +137,7 @@ impl Envelope {
         self.takeoff_drift_m = self.takeoff_drift_m.max(o.takeoff_drift_m);
         self.takeoff_overshoot_m = self.takeoff_overshoot_m.max(o.takeoff_overshoot_m);
         self.takeoff_tilt_deg = self.takeoff_tilt_deg.max(o.takeoff_tilt_deg);
+        self.takeoff_excursion_deg = self.takeoff_excursion_deg.max(o.takeoff_excursion_deg);
         self.mission_dip_m = self.mission_dip_m.max(o.mission_dip_m);
         self.step_dip_m = self.step_dip_m.max(o.step_dip_m);
         self.peak_tilt_deg = self.peak_tilt_deg.max(o.peak_tilt_deg);
@@ -189,11 +190,12 @@ fn envelope(cfg: &Config, seeds: &[u64]) -> Envelope {
 }
 
 /// The bounds, from seeds 1-50 (docs/results.md, "Whole flight"): issue 12's
-/// targets where they hold (touchdown 0.3 m/s, overshoot 3 cm for the default
-/// airframe, no floor contact), else the measured worst plus a margin: the
-/// take-off drift and tilt (targets 3 cm and 5°) measure up to 5.9 cm and
-/// 8.7° (default) and 7.3 cm and 9.3° (perturbed), the landing error (target
-/// 2 cm) up to 3.0 cm, the step height dip (target 2 cm) up to 21 cm.
+/// targets where they hold (touchdown 0.3 m/s, take-off tilt excursion 5°,
+/// no floor contact, tilt within the 35° limit), else the measured worst plus
+/// a margin, the target in the comment: take-off drift (3 cm) up to 4.5 cm
+/// (default) and 7.8 cm (perturbed), overshoot (3 cm) up to 2.5 cm and 3.9 cm,
+/// the landing error (2 cm) up to 2.5 cm, the steps' height dip (2 cm) up to
+/// 2.3 cm and 3.0 cm (seeds 1-3; docs/results.md has seeds 1-50).
 fn assert_bounds(name: &str, e: &Envelope, default_airframe: bool) {
     assert_eq!(
         e.not_completed, 0,
@@ -201,10 +203,10 @@ fn assert_bounds(name: &str, e: &Envelope, default_airframe: bool) {
     );
     assert_eq!(e.recovery_ticks, 0, "{name}: the recovery law flew");
     assert_eq!(e.floor_contacts, 0, "{name}: floor contact after lift-off");
-    let (drift, tilt, over) = if default_airframe {
-        (0.065, 9.5, 0.04)
+    let (drift, over, dip) = if default_airframe {
+        (0.06, 0.035, 0.035)
     } else {
-        (0.08, 10.0, 0.06)
+        (0.09, 0.05, 0.04)
     };
     assert!(
         e.takeoff_drift_m <= drift,
@@ -212,7 +214,13 @@ fn assert_bounds(name: &str, e: &Envelope, default_airframe: bool) {
         e.takeoff_drift_m
     );
     assert!(
-        e.takeoff_tilt_deg <= tilt,
+        e.takeoff_excursion_deg <= 5.0,
+        "{name}: take-off tilt excursion {} deg",
+        e.takeoff_excursion_deg
+    );
+    // The body tilt includes the ~4-5° the tilted rotors (29) need to hover.
+    assert!(
+        e.takeoff_tilt_deg <= 10.0,
         "{name}: take-off tilt {} deg",
         e.takeoff_tilt_deg
     );
@@ -227,24 +235,23 @@ fn assert_bounds(name: &str, e: &Envelope, default_airframe: bool) {
         e.touchdown_mps
     );
     assert!(
-        e.landing_error_m <= 0.035,
+        e.landing_error_m <= 0.03,
         "{name}: landing error {} m",
         e.landing_error_m
     );
-    // Steps: the tilt limit (35°) holds and the vehicle stays above 0.25 m
-    // (set-point 0.5 m; the worst step sinks to 0.29 m).
     assert!(
-        e.peak_tilt_deg <= 35.5,
+        e.peak_tilt_deg <= 35.0,
         "{name}: peak tilt {} deg",
         e.peak_tilt_deg
     );
     assert!(
-        e.step_dip_m <= 0.25,
-        "{name}: step height dip {} m",
-        e.step_dip_m
+        e.step_dip_m <= dip && e.mission_dip_m <= dip,
+        "{name}: height dip {} m (steps), {} m (missions)",
+        e.step_dip_m,
+        e.mission_dip_m
     );
     assert!(
-        e.min_clearance_m > 0.25,
+        e.min_clearance_m > 0.45,
         "{name}: down to {} m",
         e.min_clearance_m
     );
@@ -268,28 +275,55 @@ fn run(seeds: &[u64]) {
     }
 }
 
-/// With the mass +10 % (or +5 %) the perturbed vehicle does not leave the
-/// floor (before issue 12 neither): the report must say so, not "completed".
-#[test]
-fn perturbed_heavy_airframe_is_outside_the_envelope() {
-    let file = MissionFile::from_toml_str(
+fn table6_setpoint() -> MissionFile {
+    MissionFile::from_toml_str(
         shipped_missions()
             .into_iter()
             .find(|(n, _)| *n == "table6-setpoint")
             .expect("table6-setpoint")
             .1,
     )
-    .expect("parses");
-    for f in [1.05, 1.1] {
-        let r = fly::fly(&perturbed(f), &file, 1, |_| {}).expect("flies");
-        assert!(
-            !r.whole_flight.lifted_off,
-            "mass x{f}: {:?}",
-            r.whole_flight
-        );
+    .expect("parses")
+}
+
+/// A vehicle 10 % heavier than its nominal mass lifts off: on the floor with a
+/// climb asked the height loop runs and its integrators ramp the thrust up
+/// (before issue 12 they were held at zero until lift-off, and +10 % on the
+/// perturbed airframe never left the floor).
+#[test]
+fn a_heavier_vehicle_lifts_off() {
+    let file = table6_setpoint();
+    let mut cfg = Config::default();
+    cfg.sim.actual.true_mass_kg *= 1.1;
+    for seed in [1, 2] {
+        let r = fly::fly(&cfg, &file, seed, |_| {}).expect("flies");
+        let w = r.whole_flight;
+        assert!(r.completed && w.lifted_off, "seed {seed}: {r:?}");
+        // The ramp's wound-up integrators overshoot: 5-7 cm measured.
+        assert!(w.takeoff_overshoot_m < 0.1, "seed {seed}: {w:?}");
+        assert!(w.takeoff_drift_m < 0.06, "seed {seed}: {w:?}");
+        assert_eq!(w.floor_contacts, 0, "seed {seed}");
+    }
+}
+
+/// Where the envelope ends: with the mass +10 % the *perturbed* vehicle (CoM
+/// offset ×1.5, rotors a further 1°) hops but does not lift off (its rotors
+/// cannot hold the CoM torque and lift it); the report must say so, not
+/// "completed". The default airframe at +20 % does not either.
+#[test]
+fn perturbed_heavy_airframe_is_outside_the_envelope() {
+    let file = table6_setpoint();
+    let mut heavy = Config::default();
+    heavy.sim.actual.true_mass_kg *= 1.2;
+    for (what, cfg) in [
+        ("perturbed +10 %", perturbed(1.1)),
+        ("default +20 %", heavy),
+    ] {
+        let r = fly::fly(&cfg, &file, 1, |_| {}).expect("flies");
+        assert!(!r.whole_flight.lifted_off, "{what}: {:?}", r.whole_flight);
         assert!(
             !r.completed,
-            "mass x{f}: reported completed without lifting off"
+            "{what}: reported completed without lifting off"
         );
         assert!(r.whole_flight.min_clearance_m.unwrap_or(0.0) < 0.02);
     }

@@ -528,7 +528,7 @@ impl Commander {
             mode: FlightMode::Posctl,
             home_m,
             home_yaw_rad,
-            detector: LandDetector::new(home_m.z),
+            detector: LandDetector::with_height(home_m.z, LandDetector::MISSION_HEIGHT_M),
             airborne: false,
             landed: true,
             last_obs: None,
@@ -948,7 +948,10 @@ impl Commander {
         if self.landed() {
             if let Some(o) = self.last_obs {
                 self.home_m = o.pos_m;
-                self.detector = LandDetector::new(o.pos_m.z);
+                // The mission commander's 6 mm band (issue 12): the motors
+                // stop on the floor, not 2-3 cm above it.
+                self.detector =
+                    LandDetector::with_height(o.pos_m.z, LandDetector::MISSION_HEIGHT_M);
             }
         }
         self.events.push(text(Severity::Info, "Armed by command"));
@@ -1027,8 +1030,8 @@ impl Commander {
     /// The Appendix B landing as modes fly it: the stepwise descent ends 10 cm
     /// *below* the floor, so the last step presses the vehicle onto it, and the
     /// motors stop when the land detector sees it resting there. Why: with the
-    /// last set-point on the floor itself, the detector (within 3 cm, still)
-    /// can fire while the vehicle hovers a couple of centimetres up with its
+    /// last set-point on the floor itself, a detector within 3 cm (the band
+    /// before issue 12; now 6 mm, `LandDetector::MISSION_HEIGHT_M`) could fire while the vehicle hovers a couple of centimetres up with its
     /// integrators held, and the motors cut in the air (a 2.4 cm drop measured
     /// 0.55 m/s at touchdown in SITL). The height cut-off is kept below the
     /// floor, so it never fires first.

@@ -53,14 +53,14 @@ pub struct LarsConfig {
     /// tenth of the rotor range for attitude control.
     pub thrust_max_frac: f64,
     /// Largest rate of the commanded tilt ratios (ξ1d, ξ2d), 1/s (tan of the
-    /// tilt per second; ≈ rad/s for small tilts). Choice: 1.5. The paper's ξ
-    /// loops are linear: a position step asks for the full tilt at once,
-    /// the torque it takes saturates the rotors (two of them carry 4.8 of
-    /// their 6 N in hover with the actual model's offset centre of mass), and
-    /// the attitude overshoots past the tilt limit and the vehicle falls. With
-    /// the commanded tilt slewed at 1.5/s every step of 0.6-2 m in eight
-    /// directions is flown at 0.5 m (docs/model.md); tracking is unchanged
-    /// (the Appendix B tilts move at a tenth of that).
+    /// tilt per second). Default 1e4: off. Until issue 12 it was 1.5/s, the
+    /// patch that let the paper's linear ξ loops fly position steps (a step
+    /// asks (13) for the full tilt at once and the torque saturates the
+    /// rotors); the set-point shaper (`control::shaping`, all routes, both
+    /// controllers) now keeps every step within the rotors' reach, and the
+    /// slew only made take-offs worse (docs/model.md, "Set-point shaping").
+    /// Kept as an option for set-points that a configuration leaves
+    /// unshaped (`shaping.enabled = false`).
     pub tilt_rate_max: f64,
 }
 
@@ -77,7 +77,7 @@ impl Default for LarsConfig {
             tilt_max_deg: 35.0,
             accel_min_frac: 0.2,
             thrust_max_frac: 0.9,
-            tilt_rate_max: 1.5,
+            tilt_rate_max: 1e4,
         }
     }
 }
@@ -360,6 +360,12 @@ impl Controller for Lars {
         // the floor (issue 12).
         self.xi_cmd = Some([0.0; 2]);
     }
+
+    fn hold_on_floor_climbing(&mut self) {
+        let z = self.loops[LoopId::Z as usize];
+        self.hold_on_floor();
+        self.loops[LoopId::Z as usize] = z;
+    }
 }
 
 #[cfg(test)]
@@ -411,17 +417,32 @@ mod tests {
         let mut c = lars();
         let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
         let far = FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0);
-        // The first command is slewed from the measured (level) tilt: at most
-        // tilt_rate_max · dt per axis.
+        // No slew by default: the first command is at the tilt limit.
         let out = c.update(&s, &far, 0.002).unwrap();
-        let step = LarsConfig::default().tilt_rate_max * 0.002;
+        let tilt = out.xi_desired.x.hypot(out.xi_desired.y).atan().to_degrees();
+        assert!((tilt - 35.0).abs() < 1e-9 && out.limited, "tilt {tilt}");
+    }
+
+    #[test]
+    fn the_optional_slew_limits_the_tilt_rate() {
+        let mut c = Lars::new(
+            LarsConfig {
+                tilt_rate_max: 1.5,
+                ..LarsConfig::default()
+            },
+            Airframe::default(),
+        );
+        let s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 1.0));
+        let far = FlatOutput::hold(Vec3::new(100.0, 100.0, 1.0), 0.0);
+        // Slewed from the measured (level) tilt: at most 1.5 · dt per axis.
+        let out = c.update(&s, &far, 0.002).unwrap();
         assert!(
-            out.xi_desired.x.abs() <= step + 1e-12,
+            out.xi_desired.x.abs() <= 1.5 * 0.002 + 1e-12,
             "{:?}",
             out.xi_desired
         );
         assert!(
-            out.xi_desired.y.abs() <= step + 1e-12,
+            out.xi_desired.y.abs() <= 1.5 * 0.002 + 1e-12,
             "{:?}",
             out.xi_desired
         );

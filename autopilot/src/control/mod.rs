@@ -10,6 +10,7 @@ pub mod compensator;
 pub mod lars;
 pub mod recovery;
 pub mod rgtc;
+pub mod shaping;
 
 use mission::FlatOutput;
 use qball::mixer::Allocation;
@@ -20,6 +21,7 @@ pub use chart::ChartError;
 pub use compensator::{Compensator, LoopGains};
 pub use lars::{Lars, LarsConfig};
 pub use rgtc::{Rgtc, RgtcConfig};
+pub use shaping::{SetpointShaper, ShapingConfig};
 
 /// The state a controller acts on, z-up world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -127,6 +129,16 @@ pub trait Controller: Send {
     /// back to level. Default: [`Controller::reset`].
     fn hold_on_floor(&mut self) {
         self.reset();
+    }
+    /// On the floor with a climb asked, not yet let go: as
+    /// [`Controller::hold_on_floor`], except that the height loop runs, so
+    /// its integrators ramp the thrust up until the vehicle lifts (PX4's
+    /// take-off ramp, MPC_TKO_RAMP_T). The attitude and horizontal loops stay
+    /// held: the floor holds the vehicle level, and the attitude loops'
+    /// integrators (k1² = 3.1e4 1/s⁴, Table 1) would wind up on the smallest
+    /// bias of the attitude estimate. Default: [`Controller::hold_on_floor`].
+    fn hold_on_floor_climbing(&mut self) {
+        self.hold_on_floor();
     }
     /// Start the horizontal position loops' integrators at the world
     /// acceleration `trim_mps2` (x, y; m/s²) they would reach in a hover:

@@ -137,9 +137,9 @@ pub fn peak_rss_kb(pid: &str) -> Option<u64> {
 }
 
 /// Ground truth read back from `truth.csv`: (time_us, position, velocity,
-/// on_ground, tilt in rad) in time order.
+/// on_ground, body z in the world) in time order.
 pub struct Truth {
-    rows: Vec<(u64, Vec3, Vec3, bool, f64)>,
+    rows: Vec<(u64, Vec3, Vec3, bool, Vec3)>,
 }
 
 impl Truth {
@@ -195,7 +195,7 @@ impl Truth {
                 Vec3::new(v[0], v[1], v[2]),
                 Vec3::new(v[3], v[4], v[5]),
                 v[6] > 0.5,
-                tilt_of_quaternion(v[7], v[8], v[9], v[10]),
+                body_z_of_quaternion(v[7], v[8], v[9], v[10]),
             ));
         }
         rows.sort_by_key(|r| r.0);
@@ -210,8 +210,9 @@ impl Truth {
             .map(|i| self.rows[i].1)
     }
 
-    /// The true position and tilt (rad) at `time_us`, if a row has that time.
-    pub fn pos_tilt_at(&self, time_us: u64) -> Option<(Vec3, f64)> {
+    /// The true position and body z axis in the world (R e3) at `time_us`,
+    /// if a row has that time.
+    pub fn pos_body_z_at(&self, time_us: u64) -> Option<(Vec3, Vec3)> {
         self.rows
             .binary_search_by_key(&time_us, |r| r.0)
             .ok()
@@ -227,12 +228,16 @@ impl Truth {
     }
 }
 
-/// Tilt (rad) of the body → world quaternion (w, x, y, z): the angle between
-/// body z and world z, from R33 = 1 − 2(x² + y²) over the normalised quaternion.
-fn tilt_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> f64 {
+/// Body z in the world, R e3, of the body → world quaternion (w, x, y, z),
+/// normalised: (2(xz + wy), 2(yz − wx), 1 − 2(x² + y²)) / |q|².
+fn body_z_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> Vec3 {
     let n2 = w * w + x * x + y * y + z * z;
     if n2.is_nan() || n2 <= 0.0 {
-        return f64::NAN;
+        return Vec3::repeat(f64::NAN);
     }
-    (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0).acos()
+    Vec3::new(
+        2.0 * (x * z + w * y),
+        2.0 * (y * z - w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ) / n2
 }

@@ -2,7 +2,7 @@
 
 use super::closed_loop::{ClosedLoop, SetupError, Tick};
 use crate::config::Config;
-use crate::flight::{tilt_rad, Flight, FlightError, FlightReport, Recorder};
+use crate::flight::{Flight, FlightError, FlightReport, Recorder};
 use mission::MissionFile;
 use qball::Vec3;
 use sitl::RigidBodyState;
@@ -72,7 +72,7 @@ pub fn fly(
             cmd.phase,
             &cmd.setpoint.pos_m,
             &tick.truth.pos_m,
-            tilt_rad(&tick.truth.rot),
+            &(tick.truth.rot * Vec3::z()),
         );
     }
     Ok(rec.report(
