@@ -87,9 +87,15 @@ pub struct ShapingConfig {
     /// what a sampled trajectory misses by; a position-only stream moving
     /// under 1 m/s at 500 Hz passes through.
     pub jump_pos_m: f64,
-    /// The same for the velocity, m/s. Choice: 0.02 m/s.
+    /// The same for the velocity, m/s. Choice: 0.25 m/s: LARS answers a
+    /// velocity jump Δv with 2 k2 Δv (Table 1: k2 = 3.43 1/s), 1.7 m/s² at
+    /// most, within the horizontal acceleration limit; a velocity-only
+    /// stream (OFFBOARD) then flies the speed it asks for rather than
+    /// catching up the position the shaped start lost.
     pub jump_vel_mps: f64,
-    /// The same for the acceleration, m/s². Choice: 0.2 m/s².
+    /// The same for the acceleration, m/s². Choice: 1 m/s², half the
+    /// horizontal acceleration limit (an acceleration feed-forward goes to
+    /// the thrust direction as it is).
     pub jump_acc_mps2: f64,
     /// Longest period of a set-point stream that holds each sample until the
     /// next (an OFFBOARD stream, a ground station's), s: a stream moving at
@@ -117,8 +123,8 @@ impl Default for ShapingConfig {
                 jerk_mps3: 10.0,
             },
             jump_pos_m: 0.002,
-            jump_vel_mps: 0.02,
-            jump_acc_mps2: 0.2,
+            jump_vel_mps: 0.25,
+            jump_acc_mps2: 1.0,
             stream_period_s: 0.05,
         }
     }
