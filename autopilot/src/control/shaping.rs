@@ -150,7 +150,7 @@ impl ShapingConfig {
             ("jump_acc_mps2", self.jump_acc_mps2),
             ("stream_period_s", self.stream_period_s),
         ] {
-            if !(v.is_finite() && v >= 0.0 && v <= 10.0) {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
                 return Err(format!("shaping.{name}: must be in [0, 10] (got {v})"));
             }
         }
@@ -239,7 +239,7 @@ impl SetpointShaper {
 
     /// The shaped set-point for the incoming `sp` over the period `dt_s`.
     pub fn update(&mut self, sp: &FlatOutput, dt_s: f64) -> FlatOutput {
-        if !self.cfg.enabled || !sp.is_finite() || !(dt_s.is_finite() && dt_s > 0.0) {
+        if !(self.cfg.enabled && sp.is_finite() && dt_s.is_finite() && dt_s > 0.0) {
             self.reset();
             return *sp;
         }
@@ -424,8 +424,10 @@ mod tests {
             .validate()
             .unwrap_err()
             .contains("shaping.horizontal.jerk_mps3"));
-        let mut c = ShapingConfig::default();
-        c.jump_pos_m = f64::NAN;
+        let c = ShapingConfig {
+            jump_pos_m: f64::NAN,
+            ..ShapingConfig::default()
+        };
         assert!(c.validate().unwrap_err().contains("shaping.jump_pos_m"));
     }
 }
