@@ -281,9 +281,9 @@ pub struct Recorder {
     takeoff_drift_m: f64,
     takeoff_top_m: f64,
     takeoff_hover_z_m: f64,
-    takeoff_tilt_rad: f64,
+    takeoff_tilt: PeakTilt,
     step_dip_m: f64,
-    peak_tilt_rad: f64,
+    peak_tilt: PeakTilt,
     lifted: bool,
     landing_started: bool,
     min_clearance_m: Option<f64>,
@@ -294,14 +294,14 @@ pub struct Recorder {
 
 impl Recorder {
     /// One tick: the phase and set-point flown from `t_us`, and the true
-    /// position and tilt (rad, body z from world z) then.
+    /// position and the cosine of the tilt ([`cos_tilt`]) then.
     pub fn push(
         &mut self,
         t_us: u64,
         phase: Phase,
         setpoint_m: &Vec3,
         truth_m: &Vec3,
-        truth_tilt_rad: f64,
+        truth_cos_tilt: f64,
     ) {
         if self.phases.last().is_none_or(|(p, _, _)| *p != phase) {
             self.phases.push((phase, t_us, ErrorStats::default()));
@@ -311,12 +311,7 @@ impl Recorder {
         }
         self.last_us = t_us;
         let start = *self.start_m.get_or_insert(*truth_m);
-        let tilt = if truth_tilt_rad.is_finite() {
-            truth_tilt_rad
-        } else {
-            f64::INFINITY
-        };
-        self.peak_tilt_rad = self.peak_tilt_rad.max(tilt);
+        self.peak_tilt.push(truth_cos_tilt);
         let holds_height = self
             .last_sp_z_m
             .is_some_and(|z| (z - setpoint_m.z).abs() < 1e-9);
@@ -326,7 +321,7 @@ impl Recorder {
                 self.takeoff_drift_m = self.takeoff_drift_m.max((truth_m.xy() - start.xy()).norm());
                 self.takeoff_top_m = self.takeoff_top_m.max(truth_m.z);
                 self.takeoff_hover_z_m = self.takeoff_hover_z_m.max(setpoint_m.z);
-                self.takeoff_tilt_rad = self.takeoff_tilt_rad.max(tilt);
+                self.takeoff_tilt.push(truth_cos_tilt);
             }
             Phase::Transfer | Phase::Track if holds_height => {
                 self.step_dip_m = self.step_dip_m.max(setpoint_m.z - truth_m.z);
@@ -352,9 +347,9 @@ impl Recorder {
         WholeFlight {
             takeoff_drift_m: self.takeoff_drift_m,
             takeoff_overshoot_m: (self.takeoff_top_m - self.takeoff_hover_z_m).max(0.0),
-            takeoff_peak_tilt_deg: self.takeoff_tilt_rad.to_degrees(),
+            takeoff_peak_tilt_deg: self.takeoff_tilt.rad().to_degrees(),
             step_height_dip_m: self.step_dip_m.max(0.0),
-            peak_tilt_deg: self.peak_tilt_rad.to_degrees(),
+            peak_tilt_deg: self.peak_tilt.rad().to_degrees(),
             min_clearance_m: self.min_clearance_m,
             floor_contacts: self.floor_contacts,
             lifted_off: self.lifted,
@@ -420,9 +415,40 @@ impl Recorder {
     }
 }
 
-/// The tilt of a body → world rotation: the angle between body z and world z, rad.
-pub fn tilt_rad(rot: &Mat3) -> f64 {
-    rot[(2, 2)].clamp(-1.0, 1.0).acos()
+/// The cosine of the tilt of a body → world rotation (body z against world
+/// z), clamped to [−1, 1]. The recorder keeps the smallest and takes one
+/// `acos` at the end: acos is decreasing, so that is the largest tilt exactly,
+/// at a fraction of a per-tick `acos` (3 % of an in-process flight).
+pub fn cos_tilt(rot: &Mat3) -> f64 {
+    rot[(2, 2)].clamp(-1.0, 1.0)
+}
+
+/// The smallest cosine of the tilt seen so far (None: no sample yet); a
+/// non-finite sample makes the tilt infinite, as a flight that lost its
+/// attitude must read.
+#[derive(Debug, Clone, Copy, Default)]
+struct PeakTilt {
+    min_cos: Option<f64>,
+    non_finite: bool,
+}
+
+impl PeakTilt {
+    fn push(&mut self, cos_tilt: f64) {
+        if cos_tilt.is_finite() {
+            let m = self.min_cos.get_or_insert(cos_tilt);
+            *m = m.min(cos_tilt);
+        } else {
+            self.non_finite = true;
+        }
+    }
+
+    fn rad(&self) -> f64 {
+        if self.non_finite {
+            f64::INFINITY
+        } else {
+            self.min_cos.map_or(0.0, f64::acos)
+        }
+    }
 }
 
 /// The report with the shell's wall-clock figures.

@@ -463,7 +463,9 @@ pub struct Commander {
     airborne: bool,
     landed: bool,
     last_obs: Option<VehicleObs>,
-    last_yaw_rad: f64,
+    /// (−R12, R22) of the last estimate: its heading is their atan2, taken
+    /// only when a mode needs it (a per-tick atan2 was 4 % of a flight).
+    last_heading_sc: Option<(f64, f64)>,
     /// The hold set-point of POSCTL / LOITER.
     hold: FlatOutput,
     /// The last set-point flown (modes start from it: continuous references).
@@ -534,7 +536,7 @@ impl Commander {
             airborne: false,
             landed: true,
             last_obs: None,
-            last_yaw_rad: home_yaw_rad,
+            last_heading_sc: None,
             hold,
             last_sp: hold,
             runner: None,
@@ -955,7 +957,7 @@ impl Commander {
         }
         self.events.push(text(Severity::Info, "Armed by command"));
         let here = self.here();
-        self.hold = FlatOutput::hold(here, self.last_yaw_rad);
+        self.hold = FlatOutput::hold(here, self.last_yaw_rad());
         self.last_sp = self.hold;
         match self.mode {
             FlightMode::Mission => self.start_mission(),
@@ -974,7 +976,7 @@ impl Commander {
         self.armed_on_ground_since_us = None;
         self.events.push(text(Severity::Info, why));
         let here = self.here();
-        self.hold = FlatOutput::hold(here, self.last_yaw_rad);
+        self.hold = FlatOutput::hold(here, self.last_yaw_rad());
         self.last_sp = self.hold;
     }
 
@@ -1287,13 +1289,13 @@ impl Commander {
                 vel_mps: e.vel_mps,
                 landed,
             });
-            self.last_yaw_rad = crate::control::heading(&e.rot);
+            self.last_heading_sc = Some((-e.rot[(0, 1)], e.rot[(1, 1)]));
             self.last_r33 = e.rot[(2, 2)];
             self.crash_check(t_us, e);
         }
         if !self.armed {
             let here = self.here();
-            self.last_sp = FlatOutput::hold(here, self.last_yaw_rad);
+            self.last_sp = FlatOutput::hold(here, self.last_yaw_rad());
             return self.output(false, true, FlightPhase::Done);
         }
         self.preflight_disarm(t_us);
@@ -1512,7 +1514,7 @@ impl Commander {
         match self.cfg.fence_action {
             FenceAction::Warn => {}
             FenceAction::Hold => {
-                self.last_sp = FlatOutput::hold(obs.pos_m, self.last_yaw_rad);
+                self.last_sp = FlatOutput::hold(obs.pos_m, self.last_yaw_rad());
                 self.enter(FlightMode::Loiter);
                 self.fence_hold_us = Some(t_us);
             }
@@ -1631,6 +1633,13 @@ impl Commander {
             descend_blind: armed && self.blind_since_us.is_some(),
         };
         self.last_output
+    }
+
+    /// The heading of the last estimate (`control::heading`), or home's
+    /// before the first.
+    fn last_yaw_rad(&self) -> f64 {
+        self.last_heading_sc
+            .map_or(self.home_yaw_rad, |(s, c)| s.atan2(c))
     }
 
     /// The landing point of the sequence flying, once its landing has begun.

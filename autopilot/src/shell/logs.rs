@@ -137,7 +137,7 @@ pub fn peak_rss_kb(pid: &str) -> Option<u64> {
 }
 
 /// Ground truth read back from `truth.csv`: (time_us, position, velocity,
-/// on_ground, tilt in rad) in time order.
+/// on_ground, cosine of the tilt) in time order.
 pub struct Truth {
     rows: Vec<(u64, Vec3, Vec3, bool, f64)>,
 }
@@ -195,7 +195,7 @@ impl Truth {
                 Vec3::new(v[0], v[1], v[2]),
                 Vec3::new(v[3], v[4], v[5]),
                 v[6] > 0.5,
-                tilt_of_quaternion(v[7], v[8], v[9], v[10]),
+                cos_tilt_of_quaternion(v[7], v[8], v[9], v[10]),
             ));
         }
         rows.sort_by_key(|r| r.0);
@@ -210,7 +210,8 @@ impl Truth {
             .map(|i| self.rows[i].1)
     }
 
-    /// The true position and tilt (rad) at `time_us`, if a row has that time.
+    /// The true position and the cosine of the tilt at `time_us`, if a row
+    /// has that time.
     pub fn pos_tilt_at(&self, time_us: u64) -> Option<(Vec3, f64)> {
         self.rows
             .binary_search_by_key(&time_us, |r| r.0)
@@ -227,12 +228,13 @@ impl Truth {
     }
 }
 
-/// Tilt (rad) of the body → world quaternion (w, x, y, z): the angle between
-/// body z and world z, from R33 = 1 − 2(x² + y²) over the normalised quaternion.
-fn tilt_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> f64 {
+/// Cosine of the tilt of the body → world quaternion (w, x, y, z), body z
+/// against world z: R33 = 1 − 2(x² + y²) over the normalised quaternion,
+/// clamped to [−1, 1] (NaN for a degenerate quaternion).
+fn cos_tilt_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> f64 {
     let n2 = w * w + x * x + y * y + z * z;
     if n2.is_nan() || n2 <= 0.0 {
         return f64::NAN;
     }
-    (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0).acos()
+    (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0)
 }

@@ -518,8 +518,8 @@ impl Session<'_> {
         let truth = Truth::read(&r.log_dir.join("truth.csv"))?;
         let mut rec = Recorder::default();
         for (t, phase, sp) in &driver.records {
-            if let Some((p, tilt)) = truth.pos_tilt_at(*t) {
-                rec.push(*t, *phase, sp, &p, tilt);
+            if let Some((p, cos_tilt)) = truth.pos_tilt_at(*t) {
+                rec.push(*t, *phase, sp, &p, cos_tilt);
             }
         }
         if let Some(p) = driver.motors_off_us.and_then(|t| truth.pos_at(t)) {

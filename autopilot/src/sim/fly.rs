@@ -3,7 +3,7 @@
 use super::closed_loop::{ClosedLoop, SetupError, Tick};
 use crate::commander::CommanderConfig;
 use crate::config::Config;
-use crate::flight::{tilt_rad, Flight, FlightError, FlightReport, Recorder};
+use crate::flight::{cos_tilt, Flight, FlightError, FlightReport, Recorder};
 use mission::{Mission, MissionFile};
 use qball::Vec3;
 use sitl::RigidBodyState;
@@ -92,7 +92,7 @@ pub fn fly_mission(
             cmd.phase,
             &cmd.setpoint.pos_m,
             &tick.truth.pos_m,
-            tilt_rad(&tick.truth.rot),
+            cos_tilt(&tick.truth.rot),
         );
     }
     Ok(rec.report(
