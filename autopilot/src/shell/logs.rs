@@ -210,8 +210,8 @@ impl Truth {
             .map(|i| self.rows[i].1)
     }
 
-    /// The true position and body z axis in the world (R e3) at `time_us`,
-    /// if a row has that time.
+    /// The true position and body z axis in the world (R e3; its z is the
+    /// cosine of the tilt) at `time_us`, if a row has that time.
     pub fn pos_body_z_at(&self, time_us: u64) -> Option<(Vec3, Vec3)> {
         self.rows
             .binary_search_by_key(&time_us, |r| r.0)
@@ -229,15 +229,16 @@ impl Truth {
 }
 
 /// Body z in the world, R e3, of the body → world quaternion (w, x, y, z),
-/// normalised: (2(xz + wy), 2(yz − wx), 1 − 2(x² + y²)) / |q|².
+/// normalised: (2(xz + wy), 2(yz − wx), 1 − 2(x² + y²)) / |q|², its z
+/// clamped to [−1, 1] (NaN for a degenerate quaternion).
 fn body_z_of_quaternion(w: f64, x: f64, y: f64, z: f64) -> Vec3 {
     let n2 = w * w + x * x + y * y + z * z;
     if n2.is_nan() || n2 <= 0.0 {
         return Vec3::repeat(f64::NAN);
     }
     Vec3::new(
-        2.0 * (x * z + w * y),
-        2.0 * (y * z - w * x),
-        1.0 - 2.0 * (x * x + y * y),
-    ) / n2
+        2.0 * (x * z + w * y) / n2,
+        2.0 * (y * z - w * x) / n2,
+        (1.0 - 2.0 * (x * x + y * y) / n2).clamp(-1.0, 1.0),
+    )
 }
