@@ -334,8 +334,12 @@ fn whole_flight_bounds_over_three_seeds() {
     run(&[1, 2, 3]);
 }
 
+/// The envelope measurement of docs/results.md. It fails today: on seed 15
+/// the take-off tilts 12° (default) or does not complete (perturbed −10 %),
+/// and seed 43 does not complete on the perturbed airframe at nominal mass
+/// (the release with the thrust above hover, docs/results.md).
 #[test]
-#[ignore = "seeds 1-50: ~3 min on two cores; run with --ignored"]
+#[ignore = "seeds 1-50: ~3 min on two cores; fails on seeds 15 and 43 (docs/results.md)"]
 fn whole_flight_bounds_over_50_seeds() {
     let seeds: Vec<u64> = (1..=50).collect();
     run(&seeds);
