@@ -117,16 +117,19 @@ impl Driver for ServeDriver {
 /// `autopilot fly`'s ground-station presence: a heartbeat per second of
 /// simulation time to the configured UDP peers, so a ground station can watch
 /// a scripted flight (it takes no commands: the mission file is in charge).
+/// The sockets are the I/O thread's, as `autopilot sitl`'s are (gcs/io.rs).
 pub struct Monitor {
-    links: super::gcs::links::Links,
+    links: super::gcs::io::LinkPort,
     next_us: u64,
+    sink: Vec<super::gcs::links::Incoming>,
 }
 
 impl Monitor {
     pub fn open(specs: &[super::gcs::links::LinkSpec], system_id: u8) -> std::io::Result<Self> {
         Ok(Self {
-            links: super::gcs::links::Links::open(specs, None, system_id, 1)?,
+            links: super::gcs::io::LinkPort::open(specs, None, system_id, 1, None, None)?,
             next_us: 0,
+            sink: Vec::new(),
         })
     }
 
@@ -135,10 +138,10 @@ impl Monitor {
             return;
         }
         self.next_us = t_us + 1_000_000;
-        let mut sink = Vec::new();
-        self.links.poll(&mut sink);
-        let _ = self.links.take_received_frames();
+        // What ground stations sent is dropped unread (it makes them peers).
+        self.sink.clear();
+        self.links.poll(&mut self.sink);
         let msg = super::gcs::telemetry::heartbeat_of(cmd.mode, cmd.armed, cmd.armed);
-        let _ = self.links.broadcast(&msg);
+        self.links.broadcast(msg);
     }
 }

@@ -402,8 +402,8 @@ impl Session<'_> {
         driver.gcs.log_event(
             stats.last_t_us,
             &format!(
-                "LINKS {} frames in, {} dropped as malformed, {} by the signing policy; {} control ticks, {} over the period in CPU time",
-                c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns
+                "LINKS {} frames in, {} dropped as malformed, {} by the signing policy; {} control ticks, {} over the period in CPU time; queues full: {} received messages dropped, {} replies dropped",
+                c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns, c.rx_queue_full, c.tx_queue_full
             ),
         );
         if let Some(line) = stop_view(&mut r) {
@@ -418,6 +418,10 @@ impl Session<'_> {
             stats.max_tick_us,
             driver.gcs.links().counters().rx_bad,
             driver.gcs.links().counters().rx_unsigned,
+        );
+        eprintln!(
+            "autopilot: ground-station queues full: {} received messages dropped, {} replies dropped",
+            c.rx_queue_full, c.tx_queue_full
         );
         let status = r.child.finish(Duration::from_secs(2));
         match end {

@@ -1,41 +1,31 @@
-//! Ground-station sockets: UDP links that send to a configured address and
+//! Ground-station framing: UDP links that send to a configured address and
 //! answer every peer that sends to them (PX4 SITL's 14550 / 14540 links), and a
 //! TCP server (5760 + 10·instance) for tools that connect.
 //!
-//! Every socket is non-blocking and polled once per control tick, so the
-//! single-threaded lockstep loop never waits on a ground station. Each remote
-//! (a UDP address on one link, or one TCP connection) is a peer with a stable
-//! [`PeerId`]; replies go to the peer a request came from, telemetry to all.
-//! Frames are parsed by the `mavlink` crate (v1 and v2); a frame whose CRC is
-//! right but whose payload the common dialect cannot decode (an enum value it
-//! does not know, e.g. a MAV_CMD from another dialect) is handed on raw so the
-//! router can still answer it (COMMAND_ACK UNSUPPORTED).
+//! [`Links`] is the socket-free core: the peer table, the frame decoders (one
+//! per TCP connection), the signing policy and the encoder. The sockets are
+//! the ground-station I/O thread's (`io.rs`), which feeds this core what it
+//! reads and sends the frames it encodes. Each remote (a UDP address on one
+//! link, or one TCP connection) is a peer with a stable [`PeerId`]; replies go
+//! to the peer a request came from, telemetry to all. Frames are parsed by the
+//! `mavlink` crate (v1 and v2); a frame whose CRC is right but whose payload
+//! the common dialect cannot decode (an enum value it does not know, e.g. a
+//! MAV_CMD from another dialect) is handed on raw so the router can still
+//! answer it (COMMAND_ACK UNSUPPORTED).
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 use std::collections::VecDeque;
-use std::io::{self, Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::io::{self, Read};
+use std::net::SocketAddr;
 
 /// A remote ground station.
 pub type PeerId = usize;
 
 /// Most peers remembered per UDP link; the least recently heard is dropped.
-const MAX_UDP_PEERS: usize = 16;
+pub const MAX_UDP_PEERS: usize = 16;
 /// Most TCP connections at once; more are refused (closed at once).
-const MAX_TCP_PEERS: usize = 8;
-/// Most bytes read per UDP socket per poll (bounds the work of one tick).
-const MAX_READ_PER_POLL: usize = 64 * 1024;
-/// Most datagrams read per UDP socket per poll. The byte cap alone lets one
-/// tick handle ~1600 small datagrams: after the host stalls the process for
-/// 100 ms, a 10 kHz flood has queued 1000, and handling them in one tick
-/// (about 5 µs each) overran the 2 ms period. 64 per tick is 32,000 per
-/// second, three times the heaviest flood tested (autopilot/tests/flood.rs);
-/// beyond that the backlog waits in the kernel (which drops what overflows).
-const MAX_DATAGRAMS_PER_POLL: usize = 64;
-/// Most bytes read per TCP connection per poll: 4 kB per tick is 2 MB/s, and
-/// bounds the frames one tick handles (about 200 small ones) the same way.
-const MAX_TCP_READ_PER_POLL: usize = 4 * 1024;
+pub const MAX_TCP_PEERS: usize = 8;
 
 /// One received message.
 #[derive(Debug, Clone)]
@@ -68,6 +58,12 @@ pub struct LinkCounters {
     pub rx_unsigned: u64,
     pub tx_msgs: u64,
     pub tx_errors: u64,
+    /// Messages received and dropped because the queue to the control thread
+    /// was full (`io.rs`).
+    pub rx_queue_full: u64,
+    /// Replies and telemetry dropped because the queue to the I/O thread was
+    /// full (`io.rs`).
+    pub tx_queue_full: u64,
 }
 
 /// Where a link endpoint is.
@@ -99,8 +95,7 @@ impl std::str::FromStr for LinkSpec {
 }
 
 struct UdpLink {
-    socket: UdpSocket,
-    /// Peers of this link: (address, id, last heard: poll counter).
+    /// Peers of this link: (address, id, last heard: datagram counter).
     peers: Vec<(SocketAddr, PeerId, u64)>,
 }
 
@@ -123,11 +118,9 @@ impl Read for Feed {
 }
 
 struct TcpPeer {
-    stream: TcpStream,
     reader: mavlink::MavlinkReader<Feed>,
     junk: StreamJunk,
     id: PeerId,
-    open: bool,
 }
 
 /// The longest frame the crate's decoder reads: a signed MAVLink 2 frame with
@@ -194,20 +187,24 @@ impl StreamJunk {
     }
 }
 
-/// What a peer is.
+/// Where a peer is: the I/O thread sends a frame for it there.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PeerAddr {
+pub enum Dest {
+    /// An address on UDP link `link`.
     Udp { link: usize, addr: SocketAddr },
+    /// A TCP connection (the I/O thread's writer for this peer id).
     Tcp,
 }
 
-/// All ground-station sockets.
+/// The socket-free core of the ground-station links (module docs).
 pub struct Links {
     udp: Vec<UdpLink>,
-    listener: Option<TcpListener>,
     tcp: Vec<TcpPeer>,
-    peers: Vec<Option<PeerAddr>>,
+    peers: Vec<Option<Dest>>,
+    /// Datagrams seen (the UDP peers' "last heard" clock).
     polls: u64,
+    /// Bumped whenever a peer comes or goes.
+    peer_generation: u64,
     header: MavHeader,
     counters: LinkCounters,
     /// Frames received since the last [`Links::take_received_frames`] (the
@@ -281,57 +278,26 @@ fn raw_bytes(raw: &mavlink::MAVLinkMessageRaw) -> &[u8] {
 }
 
 impl Links {
-    /// Binds the UDP links and the TCP server. A link that cannot bind is an
-    /// error naming it (the operator asked for it).
-    pub fn open(
-        specs: &[LinkSpec],
-        tcp_port: Option<u16>,
-        system_id: u8,
-        component_id: u8,
-    ) -> io::Result<Self> {
+    /// A core for UDP links whose fixed peers (a `udpout` link's address)
+    /// are `fixed`, one entry per link, and a TCP server.
+    pub fn new(fixed: &[Option<SocketAddr>], system_id: u8, component_id: u8) -> Self {
         let mut udp = Vec::new();
         let mut peers = Vec::new();
-        for spec in specs {
-            let (socket, fixed) = match spec {
-                LinkSpec::UdpOut(a) => (UdpSocket::bind("0.0.0.0:0")?, Some(*a)),
-                LinkSpec::UdpIn(a) => (
-                    UdpSocket::bind(a).map_err(|e| {
-                        io::Error::new(e.kind(), format!("cannot listen on udp {a}: {e}"))
-                    })?,
-                    None,
-                ),
-            };
-            socket.set_nonblocking(true)?;
-            let mut link = UdpLink {
-                socket,
-                peers: Vec::new(),
-            };
-            if let Some(a) = fixed {
+        for (li, f) in fixed.iter().enumerate() {
+            let mut link = UdpLink { peers: Vec::new() };
+            if let Some(a) = *f {
                 let id = peers.len();
-                peers.push(Some(PeerAddr::Udp {
-                    link: udp.len(),
-                    addr: a,
-                }));
+                peers.push(Some(Dest::Udp { link: li, addr: a }));
                 link.peers.push((a, id, u64::MAX));
             }
             udp.push(link);
         }
-        let listener = match tcp_port {
-            Some(p) => {
-                let l = TcpListener::bind(("0.0.0.0", p)).map_err(|e| {
-                    io::Error::new(e.kind(), format!("cannot listen on tcp port {p}: {e}"))
-                })?;
-                l.set_nonblocking(true)?;
-                Some(l)
-            }
-            None => None,
-        };
-        Ok(Self {
+        Self {
             udp,
-            listener,
             tcp: Vec::new(),
             peers,
             polls: 0,
+            peer_generation: 0,
             header: MavHeader {
                 system_id: system_id.into(),
                 component_id,
@@ -340,18 +306,7 @@ impl Links {
             counters: LinkCounters::default(),
             received: Vec::new(),
             signing: None,
-        })
-    }
-
-    /// The local address of UDP link `i` (tests bind ephemeral ports).
-    #[cfg(test)]
-    pub fn udp_local_addr(&self, i: usize) -> Option<SocketAddr> {
-        self.udp.get(i).and_then(|l| l.socket.local_addr().ok())
-    }
-
-    #[cfg(test)]
-    pub fn tcp_local_addr(&self) -> Option<SocketAddr> {
-        self.listener.as_ref().and_then(|l| l.local_addr().ok())
+        }
     }
 
     /// Turns signing on with `key` (or off with None): outgoing frames are
@@ -395,7 +350,8 @@ impl Links {
             .collect()
     }
 
-    fn new_peer(&mut self, addr: PeerAddr) -> PeerId {
+    fn new_peer(&mut self, addr: Dest) -> PeerId {
+        self.peer_generation += 1;
         // Reuse a freed slot so ids stay small.
         if let Some(i) = self.peers.iter().position(Option::is_none) {
             self.peers[i] = Some(addr);
@@ -405,77 +361,100 @@ impl Links {
         self.peers.len() - 1
     }
 
-    /// Reads everything waiting on every socket.
-    pub fn poll(&mut self, out: &mut Vec<Incoming>) {
+    /// One datagram from `from` on UDP link `link`. The sender becomes a
+    /// peer (gets answers and telemetry) with its first admitted frame, not
+    /// with junk: a spoofed source address sending garbage must neither
+    /// receive streams nor push a real ground station out of the peer table.
+    pub fn ingest_udp(
+        &mut self,
+        link: usize,
+        from: SocketAddr,
+        bytes: &[u8],
+        out: &mut Vec<Incoming>,
+    ) {
+        if link >= self.udp.len() {
+            return;
+        }
         self.polls += 1;
-        let mut buf = [0u8; 2048];
-        for li in 0..self.udp.len() {
-            let (mut read, mut datagrams) = (0usize, 0usize);
-            while read < MAX_READ_PER_POLL && datagrams < MAX_DATAGRAMS_PER_POLL {
-                let (n, from) = match self.udp[li].socket.recv_from(&mut buf) {
-                    Ok(x) => x,
-                    // WouldBlock: nothing more. ConnectionRefused (an ICMP
-                    // port-unreachable from a peer that went away) and other
-                    // errors are not fatal either: try again next tick.
-                    Err(_) => break,
-                };
-                read += n;
-                datagrams += 1;
-                // The sender becomes a peer (gets answers and telemetry) with its
-                // first admitted frame, not with junk: a spoofed source address
-                // sending garbage must neither receive streams nor push a real
-                // ground station out of the peer table.
-                let datagram = buf[..n].to_vec();
-                self.ingest(&datagram, |links| links.udp_peer(li, from), out);
+        self.ingest(bytes, |links| links.udp_peer(link, from), out);
+    }
+
+    /// A new TCP connection: its peer id, or None when [`MAX_TCP_PEERS`] are
+    /// connected (the caller closes it).
+    pub fn tcp_open(&mut self) -> Option<PeerId> {
+        if self.tcp.len() >= MAX_TCP_PEERS {
+            return None;
+        }
+        let id = self.new_peer(Dest::Tcp);
+        self.tcp.push(TcpPeer {
+            reader: mavlink::MavlinkReader::new(Feed::default()),
+            junk: StreamJunk::default(),
+            id,
+        });
+        Some(id)
+    }
+
+    /// Bytes read from TCP connection `id`: every whole frame in them (a
+    /// partial one waits for the rest).
+    pub fn ingest_tcp(&mut self, id: PeerId, bytes: &[u8], out: &mut Vec<Incoming>) {
+        let Some(ti) = self.tcp.iter().position(|t| t.id == id) else {
+            return;
+        };
+        self.tcp[ti].reader.get_mut().0.extend(bytes);
+        self.tcp[ti].junk.fed(bytes);
+        loop {
+            match self.tcp[ti].reader.read_any_raw_message::<MavMessage>() {
+                Ok(raw) => {
+                    self.counters.rx_bad += self.tcp[ti].junk.frame(raw_bytes(&raw));
+                    if !self.admit(&raw) {
+                        continue;
+                    }
+                    self.counters.rx_msgs += 1;
+                    self.received.push(raw_bytes(&raw).to_vec());
+                    out.push(Incoming {
+                        peer: id,
+                        header: header_of(&raw),
+                        msg: decode(&raw),
+                    });
+                }
+                Err(mavlink::error::MessageReadError::Io(_)) => {
+                    self.counters.rx_bad += self.tcp[ti].junk.drained();
+                    break;
+                }
+                Err(_) => self.counters.rx_bad += 1,
             }
         }
-        self.accept_tcp();
-        for ti in 0..self.tcp.len() {
-            let mut read = 0usize;
-            while read < MAX_TCP_READ_PER_POLL {
-                match self.tcp[ti].stream.read(&mut buf) {
-                    Ok(0) => {
-                        self.tcp[ti].open = false;
-                        break;
-                    }
-                    Ok(n) => {
-                        read += n;
-                        self.tcp[ti].reader.get_mut().0.extend(&buf[..n]);
-                        self.tcp[ti].junk.fed(&buf[..n]);
-                    }
-                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
-                    Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                    Err(_) => {
-                        self.tcp[ti].open = false;
-                        break;
-                    }
-                }
+    }
+
+    /// TCP connection `id` closed: the peer is forgotten.
+    pub fn tcp_close(&mut self, id: PeerId) {
+        let before = self.tcp.len();
+        self.tcp.retain(|t| t.id != id);
+        if self.tcp.len() != before {
+            if let Some(slot) = self.peers.get_mut(id) {
+                *slot = None;
             }
-            let id = self.tcp[ti].id;
-            loop {
-                match self.tcp[ti].reader.read_any_raw_message::<MavMessage>() {
-                    Ok(raw) => {
-                        self.counters.rx_bad += self.tcp[ti].junk.frame(raw_bytes(&raw));
-                        if !self.admit(&raw) {
-                            continue;
-                        }
-                        self.counters.rx_msgs += 1;
-                        self.received.push(raw_bytes(&raw).to_vec());
-                        out.push(Incoming {
-                            peer: id,
-                            header: header_of(&raw),
-                            msg: decode(&raw),
-                        });
-                    }
-                    Err(mavlink::error::MessageReadError::Io(_)) => {
-                        self.counters.rx_bad += self.tcp[ti].junk.drained();
-                        break;
-                    }
-                    Err(_) => self.counters.rx_bad += 1,
-                }
-            }
+            self.peer_generation += 1;
         }
-        self.drop_closed_tcp();
+    }
+
+    /// Changes whenever a peer comes or goes.
+    pub fn peer_generation(&self) -> u64 {
+        self.peer_generation
+    }
+
+    /// Where `peer` is, if it is known.
+    pub fn dest(&self, peer: PeerId) -> Option<Dest> {
+        self.peers.get(peer).copied().flatten()
+    }
+
+    /// Counts one frame sent (`ok`) or not.
+    pub fn count_tx(&mut self, ok: bool) {
+        if ok {
+            self.counters.tx_msgs += 1;
+        } else {
+            self.counters.tx_errors += 1;
+        }
     }
 
     /// One datagram's frames from `peer`, exactly as a socket's (the fuzz
@@ -547,9 +526,10 @@ impl Links {
                 if let Some(slot) = self.peers.get_mut(old) {
                     *slot = None;
                 }
+                self.peer_generation += 1;
             }
         }
-        let id = self.new_peer(PeerAddr::Udp {
+        let id = self.new_peer(Dest::Udp {
             link: li,
             addr: from,
         });
@@ -557,44 +537,10 @@ impl Links {
         id
     }
 
-    fn accept_tcp(&mut self) {
-        loop {
-            let Some(listener) = &self.listener else {
-                return;
-            };
-            let Ok((stream, _)) = listener.accept() else {
-                return;
-            };
-            if self.tcp.len() >= MAX_TCP_PEERS
-                || stream.set_nonblocking(true).is_err()
-                || stream.set_nodelay(true).is_err()
-            {
-                continue; // dropped: closes the connection
-            }
-            let id = self.new_peer(PeerAddr::Tcp);
-            self.tcp.push(TcpPeer {
-                stream,
-                reader: mavlink::MavlinkReader::new(Feed::default()),
-                junk: StreamJunk::default(),
-                id,
-                open: true,
-            });
-        }
-    }
-
-    fn drop_closed_tcp(&mut self) {
-        let peers = &mut self.peers;
-        self.tcp.retain(|t| {
-            if !t.open {
-                if let Some(slot) = peers.get_mut(t.id) {
-                    *slot = None;
-                }
-            }
-            t.open
-        });
-    }
-
-    fn encode(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
+    /// The frame of `msg` from this vehicle (signed when signing is on), the
+    /// next sequence number used; None (counted as a send error) if it cannot
+    /// be encoded.
+    pub fn encode(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
         let mut buf = Vec::with_capacity(64);
         let ok =
             mavlink::write_v2_msg_signed(&mut buf, self.header, msg, self.signing.as_ref()).is_ok();
@@ -606,64 +552,18 @@ impl Links {
         Some(buf)
     }
 
-    fn send_bytes(&mut self, peer: PeerId, bytes: &[u8]) {
-        let ok = match self.peers.get(peer).copied().flatten() {
-            Some(PeerAddr::Udp { link, addr }) => self
-                .udp
-                .get(link)
-                .is_some_and(|l| l.socket.send_to(bytes, addr).is_ok()),
-            Some(PeerAddr::Tcp) => match self.tcp.iter_mut().find(|t| t.id == peer) {
-                // A full send buffer drops the frame rather than block the loop.
-                Some(t) => match t.stream.write(bytes) {
-                    Ok(n) if n == bytes.len() => true,
-                    Ok(_) => false,
-                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => false,
-                    Err(_) => {
-                        t.open = false;
-                        false
-                    }
-                },
-                None => false,
-            },
-            None => false,
-        };
-        if ok {
-            self.counters.tx_msgs += 1;
-        } else {
-            self.counters.tx_errors += 1;
-        }
-    }
-
-    /// Sends `msg` to one peer; returns the frame (for the telemetry log).
-    pub fn send(&mut self, peer: PeerId, msg: &MavMessage) -> Option<Vec<u8>> {
-        let b = self.encode(msg)?;
-        self.send_bytes(peer, &b);
-        Some(b)
-    }
-
-    /// Sends `msg` to every peer (one sequence number: it is one message).
-    pub fn broadcast(&mut self, msg: &MavMessage) -> Option<Vec<u8>> {
-        let b = self.encode(msg)?;
-        for p in self.peer_ids() {
-            self.send_bytes(p, &b);
-        }
-        Some(b)
-    }
-
     /// A COMMAND_ACK for a command number the dialect has no MavCmd for: the
     /// crate encodes the ACK with a placeholder command, then the first payload
     /// field (command, u16) is replaced and the CRC recomputed, so the sender
     /// gets an answer that names its own command. Only this one message is
     /// ever patched; everything else is the crate's framing untouched.
-    pub fn send_ack_for_unknown(
+    pub fn ack_for_unknown(
         &mut self,
-        peer: PeerId,
         ack: &mavlink::dialects::common::COMMAND_ACK_DATA,
         command: u16,
     ) -> Option<Vec<u8>> {
         let mut b = self.encode(&MavMessage::COMMAND_ACK(ack.clone()))?;
         patch_command_ack(&mut b, command, self.signing.as_ref())?;
-        self.send_bytes(peer, &b);
         Some(b)
     }
 
@@ -725,9 +625,12 @@ fn patch_command_ack(
 
 #[cfg(test)]
 mod tests {
+    use super::super::io::{LinkPort, MAX_INCOMING_PER_POLL};
     use super::*;
     use mavlink::dialects::common::*;
     use mavlink::MessageData;
+    use std::io::Write;
+    use std::net::{TcpStream, UdpSocket};
     use std::time::{Duration, Instant};
 
     fn hb() -> MavMessage {
@@ -756,7 +659,7 @@ mod tests {
         b
     }
 
-    fn poll_until(links: &mut Links, n: usize) -> Vec<Incoming> {
+    fn poll_until(links: &mut LinkPort, n: usize) -> Vec<Incoming> {
         let mut v = Vec::new();
         let t0 = Instant::now();
         while v.len() < n && t0.elapsed() < Duration::from_secs(2) {
@@ -770,7 +673,7 @@ mod tests {
     fn udp_answers_the_sender_and_counts_garbage() {
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
         let spec = LinkSpec::UdpOut(gcs.local_addr().unwrap());
-        let mut links = Links::open(&[spec], None, 1, 1).unwrap();
+        let mut links = LinkPort::open(&[spec], None, 1, 1, None, None).unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
         // A second ground station that sends first.
         let other = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -789,7 +692,7 @@ mod tests {
         assert_eq!(got[0].header.system_id, 255);
         assert!(links.counters().rx_bad >= 1);
         assert_eq!(links.peer_ids().len(), 2, "fixed peer + the sender");
-        links.send(got[0].peer, &hb());
+        links.send(got[0].peer, hb());
         other
             .set_read_timeout(Some(Duration::from_secs(2)))
             .unwrap();
@@ -798,7 +701,7 @@ mod tests {
         assert_eq!(b[0], 0xfd, "answers in MAVLink 2");
         assert!(n > 12);
         // The fixed peer hears broadcasts.
-        links.broadcast(&hb());
+        links.broadcast(hb());
         gcs.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         assert!(gcs.recv_from(&mut b).is_ok());
     }
@@ -806,18 +709,34 @@ mod tests {
     #[test]
     fn one_poll_handles_a_bounded_number_of_datagrams() {
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut links =
-            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let mut links = LinkPort::open(
+            &[LinkSpec::UdpOut(gcs.local_addr().unwrap())],
+            None,
+            1,
+            1,
+            None,
+            None,
+        )
+        .unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
-        let n = MAX_DATAGRAMS_PER_POLL + 36;
-        for _ in 0..n {
-            gcs.send_to(&frame(&hb(), false), ("127.0.0.1", port))
-                .unwrap();
+        let n = MAX_INCOMING_PER_POLL + 36;
+        // In batches, each read by the I/O thread and queued before the next
+        // (a burst of hundreds could overflow the kernel's socket buffer).
+        for k in (0..n).step_by(32) {
+            for _ in k..(k + 32).min(n) {
+                gcs.send_to(&frame(&hb(), false), ("127.0.0.1", port))
+                    .unwrap();
+            }
+            let want = (k + 32).min(n) as u64;
+            let t0 = Instant::now();
+            while links.counters().rx_msgs < want && t0.elapsed() < Duration::from_secs(2) {
+                std::thread::sleep(Duration::from_millis(2));
+            }
         }
-        std::thread::sleep(Duration::from_millis(50)); // all queued
+        assert_eq!(links.counters().rx_msgs, n as u64, "all read and queued");
         let mut got = Vec::new();
         links.poll(&mut got);
-        assert_eq!(got.len(), MAX_DATAGRAMS_PER_POLL, "one poll's share");
+        assert_eq!(got.len(), MAX_INCOMING_PER_POLL, "one poll's share");
         links.poll(&mut got);
         assert_eq!(got.len(), n, "the rest on the next poll");
     }
@@ -825,8 +744,15 @@ mod tests {
     #[test]
     fn a_sender_of_junk_only_is_no_peer() {
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut links =
-            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let mut links = LinkPort::open(
+            &[LinkSpec::UdpOut(gcs.local_addr().unwrap())],
+            None,
+            1,
+            1,
+            None,
+            None,
+        )
+        .unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
         let junk = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut bad_crc = frame(&hb(), false);
@@ -842,7 +768,7 @@ mod tests {
         }
         assert_eq!(links.counters().rx_bad, 3, "each junk datagram counted");
         assert_eq!(links.peer_ids().len(), 1, "only the fixed peer");
-        links.broadcast(&hb());
+        links.broadcast(hb());
         junk.set_read_timeout(Some(Duration::from_millis(200)))
             .unwrap();
         let mut b = [0u8; 300];
@@ -857,7 +783,7 @@ mod tests {
 
     #[test]
     fn tcp_counts_each_stretch_of_junk_once() {
-        let mut links = Links::open(&[], Some(0), 1, 1).unwrap();
+        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None).unwrap();
         let addr = links.tcp_local_addr().unwrap();
         let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
         let mut bad_crc = frame(&hb(), false);
@@ -901,7 +827,7 @@ mod tests {
 
     #[test]
     fn tcp_reassembles_split_frames() {
-        let mut links = Links::open(&[], Some(0), 1, 1).unwrap();
+        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None).unwrap();
         let addr = links.tcp_local_addr().unwrap();
         let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
         let f = frame(&hb(), false);
@@ -913,7 +839,7 @@ mod tests {
         got2.extend(poll_until(&mut links, 1));
         assert_eq!(got2.len(), 1);
         assert_eq!(links.counters().rx_bad, 0, "a split frame is no junk");
-        links.send(got2[0].peer, &hb());
+        links.send(got2[0].peer, hb());
         c.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         let mut b = [0u8; 64];
         assert!(c.read(&mut b).unwrap() > 0);
@@ -943,8 +869,15 @@ mod tests {
         let crc = mavlink::calculate_crc(&f[1..], COMMAND_LONG_DATA::EXTRA_CRC);
         f.extend(crc.to_le_bytes());
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut links =
-            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let mut links = LinkPort::open(
+            &[LinkSpec::UdpOut(gcs.local_addr().unwrap())],
+            None,
+            1,
+            1,
+            None,
+            None,
+        )
+        .unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
         gcs.send_to(&f, ("127.0.0.1", port)).unwrap();
         let got = poll_until(&mut links, 1);
@@ -960,9 +893,7 @@ mod tests {
 
     #[test]
     fn unknown_command_ack_names_the_command() {
-        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut links =
-            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
+        let mut links = Links::new(&[None], 1, 1);
         let ack = COMMAND_ACK_DATA {
             command: MavCmd::MAV_CMD_NAV_WAYPOINT,
             result: MavResult::MAV_RESULT_UNSUPPORTED,
@@ -970,7 +901,7 @@ mod tests {
             target_component: 190,
             ..Default::default()
         };
-        let f = links.send_ack_for_unknown(0, &ack, 50000).unwrap();
+        let f = links.ack_for_unknown(&ack, 50000).unwrap();
         // The crate's own reader accepts the patched frame (CRC right) and the
         // command field carries 50000, which the dialect cannot name.
         let mut r = mavlink::MavlinkReader::new(&f[..]);
@@ -1000,9 +931,15 @@ mod tests {
     fn signing_admits_signed_heartbeats_and_rejects_the_rest() {
         let key = [7u8; 32];
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut links =
-            Links::open(&[LinkSpec::UdpOut(gcs.local_addr().unwrap())], None, 1, 1).unwrap();
-        links.set_signing_key(Some(key));
+        let mut links = LinkPort::open(
+            &[LinkSpec::UdpOut(gcs.local_addr().unwrap())],
+            None,
+            1,
+            1,
+            Some(key),
+            None,
+        )
+        .unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
         let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             target_system: 1,
@@ -1029,7 +966,9 @@ mod tests {
         // Outgoing frames are signed (incompatibility flag 1, 13 more bytes),
         // also the patched ACK of an unknown command.
         let ack = COMMAND_ACK_DATA::default();
-        let f = links.send_ack_for_unknown(0, &ack, 50000).unwrap();
+        let mut core = Links::new(&[None], 1, 1);
+        core.set_signing_key(Some(key));
+        let f = core.ack_for_unknown(&ack, 50000).unwrap();
         assert_eq!(f[2], 1);
         let sd =
             mavlink::SigningData::from_config(mavlink::SigningConfig::new(key, 0, false, false));

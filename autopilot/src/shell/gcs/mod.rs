@@ -17,6 +17,7 @@
 pub mod ardupilot;
 pub mod commands;
 pub mod fuzz;
+pub mod io;
 pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
@@ -25,7 +26,8 @@ pub mod plans;
 pub mod telemetry;
 pub mod tlog;
 
-use self::links::{Decoded, Incoming, LinkSpec, Links, PeerId};
+use self::io::LinkPort;
+use self::links::{Decoded, Incoming, LinkSpec, PeerId};
 use self::param_proto::{Ids, ParamEvent, ParamProtocol, Reply, TextIds, ALL_PEERS};
 use self::telemetry::{Schedule, Snapshot};
 use crate::commander::{Commander, CommanderConfig, Event, Severity};
@@ -78,7 +80,7 @@ const DISARMED_ONLY: &[&str] = &["CTRL_TYPE"];
 
 /// The ground-station side; see the module docs.
 pub struct Gcs {
-    links: Links,
+    links: LinkPort,
     ids: Ids,
     origin: simlink::frames::GeoOrigin,
     params: ParamProtocol,
@@ -96,7 +98,6 @@ pub struct Gcs {
     /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
     next_orbit_status_us: u64,
     events: Option<std::io::BufWriter<std::fs::File>>,
-    tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
     signing_key_file: Option<PathBuf>,
     wall0: Instant,
@@ -124,13 +125,19 @@ impl Gcs {
             system: setup.system_id,
             component: 1,
         };
-        let mut links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
-        links.set_signing_key(setup.signing.as_ref().map(|(k, _)| *k));
+        let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
+        let links = LinkPort::open(
+            &setup.links,
+            setup.tcp_port,
+            ids.system,
+            ids.component,
+            setup.signing.as_ref().map(|(k, _)| *k),
+            tlog,
+        )?;
         let events = setup
             .log_dir
             .and_then(|d| std::fs::File::create(d.join("events.log")).ok())
             .map(std::io::BufWriter::new);
-        let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
         Ok(Self {
             links,
             ids,
@@ -147,7 +154,6 @@ impl Gcs {
             next_heartbeat_us: 0,
             next_orbit_status_us: 0,
             events,
-            tlog,
             param_file: setup.param_file.clone(),
             signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
@@ -167,8 +173,8 @@ impl Gcs {
         self.flavour == crate::flavour::Flavour::Ardupilot
     }
 
-    /// The link sockets (tests read the bound ports).
-    pub fn links(&self) -> &Links {
+    /// The links (their counters; tests read the bound ports).
+    pub fn links(&self) -> &LinkPort {
         &self.links
     }
 
@@ -610,12 +616,7 @@ impl Gcs {
             // Replies go out in order: flush what is queued, then this one.
             self.flush_replies();
             if let MavMessage::COMMAND_ACK(a) = &msg {
-                if let (Some(f), Some(t)) = (
-                    self.links.send_ack_for_unknown(m.peer, a, cmd.command),
-                    self.tlog.as_mut(),
-                ) {
-                    t.record(tlog::unix_us_now(), &f);
-                }
+                self.links.send_ack_for_unknown(m.peer, a, cmd.command);
             }
             return;
         }
@@ -799,26 +800,16 @@ impl Gcs {
                 ardupilot::dress(&mut r.msg, &self.copter);
             }
         }
-        for r in &replies {
-            let frame = if r.peer == ALL_PEERS {
-                self.links.broadcast(&r.msg)
+        // Queued for the I/O thread, which encodes, signs, sends and logs
+        // them (io.rs).
+        for r in replies.drain(..) {
+            if r.peer == ALL_PEERS {
+                self.links.broadcast(r.msg);
             } else {
-                self.links.send(r.peer, &r.msg)
-            };
-            if let (Some(t), Some(f)) = (self.tlog.as_mut(), frame) {
-                t.record(tlog::unix_us_now(), &f);
+                self.links.send(r.peer, r.msg);
             }
         }
         self.replies = replies;
-        self.replies.clear();
-        for f in self.links.take_received_frames() {
-            if let Some(t) = self.tlog.as_mut() {
-                t.record(tlog::unix_us_now(), &f);
-            }
-        }
-        if let Some(t) = self.tlog.as_mut() {
-            t.hand_off();
-        }
     }
 
     /// Flushes the logs (at exit; `events.log` is flushed per line anyway).
@@ -826,9 +817,7 @@ impl Gcs {
         if let Some(f) = self.events.as_mut() {
             let _ = f.flush();
         }
-        if let Some(t) = self.tlog.as_mut() {
-            t.flush();
-        }
+        self.links.flush();
     }
 }
 
