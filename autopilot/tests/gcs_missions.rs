@@ -360,7 +360,7 @@ fn an_out_of_order_item_is_dropped_and_the_expected_one_re_requested() {
     // The spec: "If an item is received out-of-sequence the expected item
     // should be re-requested by the vehicle (the out-of-sequence item is
     // dropped)", and it is not an error. mission_proto.rs does exactly that
-    // (and only gives up, INVALID_SEQUENCE, after 5 such re-requests).
+    // (and only gives up, INVALID_SEQUENCE, after 5 such re-requests in a row).
     let mut g = Gcs::start("mis-order", VehicleOpts::default());
     let items = waypoint_mission();
     let mut skipped = false;
@@ -433,25 +433,28 @@ fn a_silent_upload_is_re_requested_then_cancelled() {
         "timeout: requests {:?} at {:?} s; ack {:?} after {took:.2} s",
         up.requests, up.request_times_s, up.ack
     );
-    // mission_proto.rs: re-send every 1.5 s (the spec's default timeout) up
-    // to 5 times (the spec's retries), then cancel. So the first request and
-    // 5 retries, all for item 0, 1.5 s apart, and the ACK 1.5 s after the
-    // last. The spec: "If no response is received after a number of retries
-    // then the client must cancel the operation"; a timeout is not an error,
-    // so the cancel result, MAV_MISSION_OPERATION_CANCELLED.
-    assert_eq!(up.requests, [0; 6], "1 request + 5 retries of item 0");
+    // mission_proto.rs, PX4's timing (mavlink_mission.h): re-send the
+    // request 250 ms after it went unanswered, and cancel when the partner
+    // has sent nothing for 5 s. So about 20 requests, all for item 0, 0.25 s
+    // apart, and the ACK 5 s after the MISSION_COUNT. The spec: "If no
+    // response is received after a number of retries then the client must
+    // cancel the operation"; a timeout is not an error, so the cancel result,
+    // MAV_MISSION_OPERATION_CANCELLED.
+    assert!(up.requests.iter().all(|&s| s == 0), "{:?}", up.requests);
+    assert!(
+        (16..=21).contains(&up.requests.len()),
+        "{} requests in 5 s (one per 0.25 s)",
+        up.requests.len()
+    );
     for w in up.request_times_s.windows(2) {
         let dt = w[1] - w[0];
-        assert!((dt - 1.5).abs() < 0.3, "retry interval {dt} s (1.5 s)");
+        assert!((dt - 0.25).abs() < 0.15, "retry interval {dt} s (0.25 s)");
     }
     assert_eq!(
         up.result(),
         Some(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED)
     );
-    assert!(
-        (took - 9.0).abs() < 1.0,
-        "gave up after {took} s (6 × 1.5 s)"
-    );
+    assert!((took - 5.0).abs() < 1.0, "gave up after {took} s (5 s)");
     g.pump(secs(0.3)); // the STATUSTEXT follows the ACK
     assert!(
         g.full_texts().iter().any(|t| t.contains("timed out")),

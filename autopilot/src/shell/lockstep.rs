@@ -3,8 +3,12 @@
 //! Per step the simulator sends ground truth, a motion-capture sample when one is
 //! due, and the IMU sample last; the IMU sample's `time_usec` is this process's
 //! clock. The autopilot answers each IMU sample with one HIL_ACTUATOR_CONTROLS
-//! carrying the same time; the simulator advances only when it arrives. Nothing
-//! here reads the wall clock.
+//! carrying the same time; the simulator advances only when it arrives.
+//!
+//! One tick ([`run`]) is a pipeline: receive a batch, estimate, command,
+//! control and mix, send, log. The control law runs on simulation time only;
+//! the wall clock and the thread's CPU clock are read by [`TickTimer`] for the
+//! tick statistics ([`LoopStats`]), never by the control path.
 
 use super::logs::AutopilotLog;
 use super::signals::Stop;
@@ -245,6 +249,216 @@ fn link_lost(e: &std::io::Error) -> bool {
     )
 }
 
+/// What one receive brought: the tick's IMU sample, or the end of the loop.
+enum Batch {
+    Imu(hil::ImuMsg),
+    End(LoopEnd),
+}
+
+/// Receives one batch: everything up to and including the IMU sample (motion
+/// capture to the estimator, truth to the viewer on the way).
+fn recv_batch(
+    link: &mut Link,
+    pilot: &mut Pilot,
+    setup: &LoopSetup,
+    stats: &mut LoopStats,
+    sim_alive: &mut impl FnMut() -> Option<String>,
+) -> Result<Batch, ShellError> {
+    let closed = |stats: &LoopStats, detail: String| ShellError::SimClosed {
+        t_s: stats.last_t_us as f64 * 1e-6,
+        detail,
+    };
+    loop {
+        if let Some(signal) = setup.stop.requested() {
+            let _ = send_poweroff(link);
+            return Ok(Batch::End(LoopEnd::Signal {
+                signal,
+                t_us: stats.last_t_us,
+            }));
+        }
+        let msg = match link.recv() {
+            Ok((_, msg)) => msg,
+            Err(LinkError::Timeout) => match sim_alive() {
+                Some(why) => return Err(closed(stats, why)),
+                None => continue,
+            },
+            Err(LinkError::Closed) => {
+                if let Some(signal) = setup.stop.requested() {
+                    return Ok(Batch::End(LoopEnd::Signal {
+                        signal,
+                        t_us: stats.last_t_us,
+                    }));
+                }
+                return Err(closed(stats, sim_alive().unwrap_or_default()));
+            }
+            Err(LinkError::Io(e)) if link_lost(&e) => {
+                return Err(closed(stats, sim_alive().unwrap_or_default()))
+            }
+            Err(e) => return Err(ShellError::Io(std::io::Error::other(e.to_string()))),
+        };
+        match hil::decode(&msg, &setup.origin) {
+            Ok(HilMsg::Imu(m)) => return Ok(Batch::Imu(m)),
+            Ok(HilMsg::Mocap(m)) => pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot),
+            Ok(HilMsg::Truth(m)) => {
+                if let Some(v) = setup.view {
+                    v.on_truth(&m);
+                }
+            }
+            Ok(HilMsg::Other(_)) => {
+                if let Some((v, p)) = setup
+                    .view
+                    .and_then(|v| Some((v, hil::decode_truth_position(&msg)?)))
+                {
+                    v.on_precise_position(&p);
+                }
+            }
+            Ok(_) => {}
+            Err(_) => stats.bad_messages += 1,
+        }
+    }
+}
+
+/// The control step's dt from the IMU time stamps (PX4's way), the nominal
+/// period when they are odd; counts the periods the stamps skipped
+/// ([`LoopStats::missed_ticks`]).
+struct ImuClock {
+    prev_us: Option<u64>,
+    nominal_dt_s: f64,
+}
+
+impl ImuClock {
+    fn dt_s(&mut self, t_us: u64, stats: &mut LoopStats) -> f64 {
+        let dt_s = match self.prev_us {
+            Some(p) if t_us > p && t_us - p <= 100_000 => (t_us - p) as f64 * 1e-6,
+            _ => self.nominal_dt_s,
+        };
+        if let Some(p) = self.prev_us {
+            stats.missed_ticks += missed_between(p, t_us, self.nominal_dt_s * 1e6);
+        }
+        self.prev_us = Some(t_us);
+        dt_s
+    }
+}
+
+/// A tick's CPU time per part and its wall time (the statistics' only clocks).
+struct TickTimer {
+    wall0: std::time::Instant,
+    /// CPU µs at the start and after command, control, send and log.
+    marks: [u64; 5],
+    n: usize,
+}
+
+impl TickTimer {
+    fn start() -> Self {
+        let mut marks = [0; 5];
+        marks[0] = thread_cpu_us();
+        Self {
+            wall0: std::time::Instant::now(),
+            marks,
+            n: 1,
+        }
+    }
+
+    /// The end of the next part.
+    fn mark(&mut self) {
+        if let Some(m) = self.marks.get_mut(self.n) {
+            *m = thread_cpu_us();
+            self.n += 1;
+        }
+    }
+
+    /// The whole tick (the last part, the driver's after-tick, ends now).
+    fn finish(self, t_us: u64) -> TickTime {
+        let end = thread_cpu_us();
+        let m = self.marks;
+        let d = |a: u64, b: u64| b.saturating_sub(a);
+        TickTime {
+            wall_us: self.wall0.elapsed().as_micros() as u64,
+            cpu_us: d(m[0], end),
+            parts: SlowTick {
+                t_us,
+                command_us: d(m[0], m[1]),
+                control_us: d(m[1], m[2]),
+                link_us: d(m[2], m[3]),
+                log_us: d(m[3], m[4]),
+                after_us: d(m[4], end),
+            },
+        }
+    }
+}
+
+/// One tick's times, µs.
+struct TickTime {
+    wall_us: u64,
+    cpu_us: u64,
+    parts: SlowTick,
+}
+
+impl LoopStats {
+    /// Counts one tick of `period_us` that took `t`.
+    fn record(&mut self, t: &TickTime, period_us: f64) {
+        let t_us = t.parts.t_us;
+        self.max_tick_wall_us = self.max_tick_wall_us.max(t.wall_us);
+        if t.wall_us as f64 > period_us {
+            self.wall_overruns += 1;
+        }
+        self.tick_cpu.add(t.cpu_us);
+        if t.cpu_us > self.max_tick_us {
+            self.max_tick_us = t.cpu_us;
+            self.max_tick_at_us = t_us;
+        }
+        if t.cpu_us as f64 > period_us {
+            self.overruns += 1;
+            if self.slow_ticks.len() < SLOW_TICKS_KEPT {
+                self.slow_ticks.push(t.parts);
+            }
+        }
+        self.ticks += 1;
+        self.last_t_us = t_us;
+    }
+}
+
+/// The control law and the mixer for the driver's command.
+fn control(pilot: &mut Pilot, cmd: &DriverCommand, t_us: u64, dt_s: f64) -> PilotOutput {
+    if cmd.hold_integrators {
+        pilot.reset_controller();
+    }
+    if cmd.armed && cmd.descend_blind {
+        pilot.control_blind_descent(t_us, crate::commander::BLIND_DESCENT_MPS, dt_s)
+    } else {
+        pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
+    }
+}
+
+/// The tick's HIL_ACTUATOR_CONTROLS: rotor forces as fractions of the full
+/// thrust.
+fn send_actuators(
+    link: &mut Link,
+    t_us: u64,
+    cmd: &DriverCommand,
+    out: &PilotOutput,
+    rotor_max_n: f64,
+    sim_alive: &mut impl FnMut() -> Option<String>,
+) -> Result<(), ShellError> {
+    let act = ActuatorMsg {
+        time_us: t_us,
+        rotor_frac: out.rotor_cmd_n.map(|f| (f / rotor_max_n).clamp(0.0, 1.0)),
+        armed: cmd.armed,
+        lockstep: true,
+    };
+    match link
+        .send(&hil::encode_actuators(&act))
+        .and_then(|()| link.flush())
+    {
+        Ok(()) => Ok(()),
+        Err(e) if link_lost(&e) => Err(ShellError::SimClosed {
+            t_s: t_us as f64 * 1e-6,
+            detail: sim_alive().unwrap_or_default(),
+        }),
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Runs until the driver is done, a signal arrives, or the link fails.
 pub fn run(
     link: &mut Link,
@@ -258,117 +472,38 @@ pub fn run(
     // A timeout lets the loop notice signals and a hung simulator; in lockstep at
     // full speed the reply arrives in microseconds, so it never fires then.
     link.set_read_timeout(Some(Duration::from_millis(100)))?;
-    let mut prev_t_us: Option<u64> = None;
+    let mut clock = ImuClock {
+        prev_us: None,
+        nominal_dt_s: setup.nominal_dt_s,
+    };
     loop {
-        // One batch: everything up to and including the IMU sample.
-        let imu = loop {
-            if let Some(signal) = setup.stop.requested() {
-                let _ = send_poweroff(link);
-                return Ok(LoopEnd::Signal {
-                    signal,
-                    t_us: stats.last_t_us,
-                });
-            }
-            match link.recv() {
-                Ok((_, msg)) => match hil::decode(&msg, &setup.origin) {
-                    Ok(HilMsg::Imu(m)) => break m,
-                    Ok(HilMsg::Mocap(m)) => pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot),
-                    Ok(HilMsg::Truth(m)) => {
-                        if let Some(v) = setup.view {
-                            v.on_truth(&m);
-                        }
-                    }
-                    Ok(HilMsg::Other(_)) => {
-                        if let Some(v) = setup.view {
-                            if let Some(p) = hil::decode_truth_position(&msg) {
-                                v.on_precise_position(&p);
-                            }
-                        }
-                    }
-                    Ok(_) => {}
-                    Err(_) => stats.bad_messages += 1,
-                },
-                Err(LinkError::Timeout) => {
-                    if let Some(why) = sim_alive() {
-                        return Err(ShellError::SimClosed {
-                            t_s: stats.last_t_us as f64 * 1e-6,
-                            detail: why,
-                        });
-                    }
-                }
-                Err(LinkError::Closed) => {
-                    if let Some(signal) = setup.stop.requested() {
-                        return Ok(LoopEnd::Signal {
-                            signal,
-                            t_us: stats.last_t_us,
-                        });
-                    }
-                    return Err(ShellError::SimClosed {
-                        t_s: stats.last_t_us as f64 * 1e-6,
-                        detail: sim_alive().unwrap_or_default(),
-                    });
-                }
-                Err(LinkError::Io(e)) if link_lost(&e) => {
-                    return Err(ShellError::SimClosed {
-                        t_s: stats.last_t_us as f64 * 1e-6,
-                        detail: sim_alive().unwrap_or_default(),
-                    })
-                }
-                Err(e) => return Err(ShellError::Io(std::io::Error::other(e.to_string()))),
-            }
+        let imu = match recv_batch(link, pilot, setup, stats, &mut sim_alive)? {
+            Batch::Imu(m) => m,
+            Batch::End(end) => return Ok(end),
         };
         let t_us = imu.time_us;
-        let work_began = std::time::Instant::now();
-        let cpu_began = thread_cpu_us();
+        let mut timer = TickTimer::start();
+        // Estimate.
         pilot.on_imu(t_us, imu.gyro_radps, imu.accel_mps2);
+        // Command.
         let cmd = driver.command(t_us, pilot.estimate(t_us).as_ref(), pilot.healthy(t_us));
         if let Some(cfg) = driver.take_config() {
             pilot.apply_config(&cfg);
         }
-        let cpu_commanded = thread_cpu_us();
+        timer.mark();
         if cmd.done {
             send_poweroff(link)?;
             log.flush()?;
             return Ok(LoopEnd::Done { t_us });
         }
-        if cmd.hold_integrators {
-            pilot.reset_controller();
-        }
-        // dt from the timestamps (PX4's way), the nominal period when they are odd.
-        let dt_s = match prev_t_us {
-            Some(p) if t_us > p && t_us - p <= 100_000 => (t_us - p) as f64 * 1e-6,
-            _ => setup.nominal_dt_s,
-        };
-        if let Some(p) = prev_t_us {
-            stats.missed_ticks += missed_between(p, t_us, setup.nominal_dt_s * 1e6);
-        }
-        prev_t_us = Some(t_us);
-        let out = if cmd.armed && cmd.descend_blind {
-            pilot.control_blind_descent(t_us, crate::commander::BLIND_DESCENT_MPS, dt_s)
-        } else {
-            pilot.control(t_us, &cmd.setpoint, cmd.armed, dt_s)
-        };
-        let cpu_controlled = thread_cpu_us();
-        let f_max = setup.rotor_max_n;
-        let act = ActuatorMsg {
-            time_us: t_us,
-            rotor_frac: out.rotor_cmd_n.map(|f| (f / f_max).clamp(0.0, 1.0)),
-            armed: cmd.armed,
-            lockstep: true,
-        };
-        if let Err(e) = link
-            .send(&hil::encode_actuators(&act))
-            .and_then(|()| link.flush())
-        {
-            if link_lost(&e) {
-                return Err(ShellError::SimClosed {
-                    t_s: t_us as f64 * 1e-6,
-                    detail: sim_alive().unwrap_or_default(),
-                });
-            }
-            return Err(e.into());
-        }
-        let cpu_sent = thread_cpu_us();
+        // Control and mix.
+        let dt_s = clock.dt_s(t_us, stats);
+        let out = control(pilot, &cmd, t_us, dt_s);
+        timer.mark();
+        // Send.
+        send_actuators(link, t_us, &cmd, &out, setup.rotor_max_n, &mut sim_alive)?;
+        timer.mark();
+        // Log.
         log.row(
             t_us,
             cmd.phase,
@@ -380,36 +515,9 @@ pub fn run(
         if let Some(v) = setup.view.filter(|v| v.due(t_us)) {
             v.publish(super::view::tick_frame(t_us, &cmd, &out));
         }
-        let cpu_logged = thread_cpu_us();
+        timer.mark();
         driver.after_tick(t_us, &cmd, &out);
-        let period_us = setup.nominal_dt_s * 1e6;
-        let wall_us = work_began.elapsed().as_micros() as u64;
-        stats.max_tick_wall_us = stats.max_tick_wall_us.max(wall_us);
-        if wall_us as f64 > period_us {
-            stats.wall_overruns += 1;
-        }
-        let work_us = thread_cpu_us().saturating_sub(cpu_began);
-        stats.tick_cpu.add(work_us);
-        if work_us > stats.max_tick_us {
-            stats.max_tick_us = work_us;
-            stats.max_tick_at_us = t_us;
-        }
-        if work_us as f64 > period_us {
-            stats.overruns += 1;
-            if stats.slow_ticks.len() < SLOW_TICKS_KEPT {
-                let d = |a: u64, b: u64| b.saturating_sub(a);
-                stats.slow_ticks.push(SlowTick {
-                    t_us,
-                    command_us: d(cpu_began, cpu_commanded),
-                    control_us: d(cpu_commanded, cpu_controlled),
-                    link_us: d(cpu_controlled, cpu_sent),
-                    log_us: d(cpu_sent, cpu_logged),
-                    after_us: d(cpu_logged, cpu_began + work_us),
-                });
-            }
-        }
-        stats.ticks += 1;
-        stats.last_t_us = t_us;
+        stats.record(&timer.finish(t_us), setup.nominal_dt_s * 1e6);
     }
 }
 

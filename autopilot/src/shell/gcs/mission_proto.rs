@@ -18,12 +18,16 @@
 //!   the router decides with one rule whether a mission may be replaced or
 //!   removed now (e.g. refuse with MAV_MISSION_DENIED while flying it). PX4
 //!   always allows a clear; ours does too unless the validator says no.
-//! * **Timeouts.** While uploading we re-send the outstanding request every
-//!   [`MissionProtocol::DEFAULT_TIMEOUT_MS`] (the spec's default 1500 ms; it
-//!   also suggests 250 ms for items, which is tight for a GCS on a slow link)
-//!   up to [`MissionProtocol::DEFAULT_RETRIES`] (5, the spec's) times, then
-//!   give up with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED (the spec's
-//!   cancellation result; a timeout is not an "error") and a STATUSTEXT.
+//! * **Timeouts** (PX4's, `mavlink_mission.h`: MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT
+//!   and MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT). While uploading we re-send
+//!   the outstanding request [`MissionProtocol::RETRY_MS`] (250 ms) after the
+//!   last one went unanswered, as often as it takes, and give up when the
+//!   partner has sent nothing for [`MissionProtocol::PROTOCOL_TIMEOUT_MS`]
+//!   (5 s): MISSION_ACK MAV_MISSION_OPERATION_CANCELLED (the spec's
+//!   cancellation result; a timeout is not an "error") and a STATUSTEXT. The
+//!   spec's own default (1500 ms, five retries) made an upload through a link
+//!   losing one frame in five stall for seconds per lost frame and fail on a
+//!   few unlucky seeds; 250 ms is also the spec's suggestion for items.
 //! * **Out-of-sequence items** are dropped and the expected one re-requested
 //!   (spec); each re-request counts as a retry, and running out of retries that
 //!   way aborts with MAV_MISSION_INVALID_SEQUENCE.
@@ -112,7 +116,11 @@ struct Upload {
     partner: Partner,
     count: u16,
     items: Vec<MISSION_ITEM_INT_DATA>,
+    /// When the outstanding request went out.
     last_sent_ms: u64,
+    /// When the partner last sent an item (or the count).
+    last_recv_ms: u64,
+    /// Out-of-sequence items since the last good one.
     retries: u8,
     /// The peer sent legacy MISSION_ITEMs: ask with MISSION_REQUEST.
     legacy: bool,
@@ -142,6 +150,7 @@ struct Download {
 pub struct MissionProtocol {
     ids: Ids,
     capacity: u16,
+    retry_ms: u64,
     timeout_ms: u64,
     max_retries: u8,
     items: Vec<MISSION_ITEM_INT_DATA>,
@@ -164,10 +173,13 @@ const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
 const WARNING: MavSeverity = MavSeverity::MAV_SEVERITY_WARNING;
 
 impl MissionProtocol {
-    /// Re-send an unanswered MISSION_REQUEST_INT after this long (the spec's
-    /// default timeout).
-    pub const DEFAULT_TIMEOUT_MS: u64 = 1500;
-    /// Re-sends before giving up (the spec's).
+    /// Re-send an unanswered MISSION_REQUEST_INT after this long (PX4's
+    /// MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT).
+    pub const RETRY_MS: u64 = 250;
+    /// Give an upload up when the partner has sent nothing for this long
+    /// (PX4's MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT).
+    pub const PROTOCOL_TIMEOUT_MS: u64 = 5000;
+    /// Out-of-sequence items in a row before giving up (the spec's retries).
     pub const DEFAULT_RETRIES: u8 = 5;
     /// A download snapshot nobody asked anything of for this long is dropped
     /// (GCSs that vanish mid-download never send the final MISSION_ACK).
@@ -178,16 +190,25 @@ impl MissionProtocol {
         Self::with_timing(
             ids,
             capacity,
-            Self::DEFAULT_TIMEOUT_MS,
+            Self::RETRY_MS,
+            Self::PROTOCOL_TIMEOUT_MS,
             Self::DEFAULT_RETRIES,
         )
     }
 
-    /// As [`new`](Self::new) with another re-request timeout and retry count.
-    pub fn with_timing(ids: Ids, capacity: u16, timeout_ms: u64, max_retries: u8) -> Self {
+    /// As [`new`](Self::new) with another re-request interval, protocol
+    /// timeout and count of out-of-sequence items tolerated in a row.
+    pub fn with_timing(
+        ids: Ids,
+        capacity: u16,
+        retry_ms: u64,
+        timeout_ms: u64,
+        max_retries: u8,
+    ) -> Self {
         Self {
             ids,
             capacity,
+            retry_ms: retry_ms.max(1),
             timeout_ms: timeout_ms.max(1),
             max_retries,
             items: Vec::new(),
@@ -337,8 +358,10 @@ impl MissionProtocol {
     /// snapshots. Call every tick.
     pub fn poll(&mut self, now_ms: u64, out: &mut Vec<Reply>) {
         if let Some(up) = &self.upload {
-            if now_ms.saturating_sub(up.last_sent_ms) >= self.timeout_ms {
-                self.retry(Retry::Timeout, now_ms, out);
+            if now_ms.saturating_sub(up.last_recv_ms) >= self.timeout_ms {
+                self.give_up(Retry::Timeout, out);
+            } else if now_ms.saturating_sub(up.last_sent_ms) >= self.retry_ms {
+                self.request_next(now_ms, out);
             }
         }
         self.downloads
@@ -400,6 +423,7 @@ impl MissionProtocol {
             count: m.count,
             items: Vec::with_capacity(usize::from(m.count)),
             last_sent_ms: now_ms,
+            last_recv_ms: now_ms,
             retries: 0,
             legacy: false,
         });
@@ -461,6 +485,7 @@ impl MissionProtocol {
             return None;
         }
         up.legacy |= legacy;
+        up.last_recv_ms = now_ms;
         let expected = len_u16(&up.items);
         if item.seq != expected || item.mission_type != self.kind {
             // Out of sequence (or of another plan type): dropped, re-request.
@@ -481,7 +506,8 @@ impl MissionProtocol {
         self.commit(p, done.items, self.kind, validate, out)
     }
 
-    /// Re-sends the outstanding request, or gives up after the last retry.
+    /// Re-sends the outstanding request after an out-of-sequence item, or
+    /// gives up after the last retry.
     fn retry(&mut self, why: Retry, now_ms: u64, out: &mut Vec<Reply>) {
         let Some(up) = &mut self.upload else { return };
         if up.retries < self.max_retries {
@@ -489,6 +515,11 @@ impl MissionProtocol {
             self.request_next(now_ms, out);
             return;
         }
+        self.give_up(why, out);
+    }
+
+    /// Ends the upload: MISSION_ACK with the reason's result and a STATUSTEXT.
+    fn give_up(&mut self, why: Retry, out: &mut Vec<Reply>) {
         let Some(up) = self.upload.take() else { return };
         let next = up.items.len();
         let (result, text) = match why {
@@ -1125,22 +1156,23 @@ mod tests {
         p.handle(1, &GCS, &item(&list[0]), 1100, &mut ok, &mut out);
         assert_eq!(requests(&out), vec![0, 1]);
         out.clear();
-        // Just before the timeout: nothing.
-        p.poll(1100 + 1499, &mut out);
+        // Just before the retry interval: nothing.
+        p.poll(1100 + MissionProtocol::RETRY_MS - 1, &mut out);
         assert!(out.is_empty());
-        // Then one re-request per timeout, five times.
+        // Then one re-request per 250 ms, as long as the 5 s protocol
+        // timeout since the last item runs: 19 of them (at 250 ... 4750 ms).
         let mut t = 1100;
-        for k in 1..=5 {
-            t += 1500;
+        for k in 1..=19 {
+            t += MissionProtocol::RETRY_MS;
             p.poll(t, &mut out);
             assert_eq!(requests(&out), vec![1; k], "retry {k}");
             p.poll(t + 1, &mut out); // not again right away
             assert_eq!(requests(&out).len(), k);
         }
         assert!(acks(&out).is_empty());
-        // The sixth timeout gives up.
+        // 5 s after the last item it gives up.
         out.clear();
-        p.poll(t + 1500, &mut out);
+        p.poll(1100 + MissionProtocol::PROTOCOL_TIMEOUT_MS, &mut out);
         assert!(requests(&out).is_empty());
         let a = acks(&out);
         assert_eq!(a.len(), 1);
@@ -1161,21 +1193,35 @@ mod tests {
     }
 
     #[test]
-    fn an_answer_resets_the_retries() {
-        let mut p = MissionProtocol::with_timing(IDS, 10, 100, 2);
+    fn an_item_restarts_the_protocol_timeout() {
+        let mut p = MissionProtocol::with_timing(IDS, 10, 100, 300, 2);
         let list = three();
         let mut out = Vec::new();
         p.handle(1, &GCS, &count(3), 0, &mut ok, &mut out);
         p.poll(100, &mut out);
-        p.poll(200, &mut out); // two retries of item 0 used
+        p.poll(200, &mut out); // two re-requests of item 0
         p.handle(1, &GCS, &item(&list[0]), 250, &mut ok, &mut out);
         p.poll(350, &mut out);
-        p.poll(450, &mut out); // two retries of item 1: still alive
+        p.poll(450, &mut out); // 200 ms after item 0: still alive
         assert!(p.upload.is_some());
-        p.handle(1, &GCS, &item(&list[1]), 460, &mut ok, &mut out);
-        let ev = p.handle(1, &GCS, &item(&list[2]), 470, &mut ok, &mut out);
+        // An out-of-sequence item counts as hearing from the partner too.
+        p.handle(1, &GCS, &item(&list[0]), 500, &mut ok, &mut out);
+        p.poll(750, &mut out);
+        assert!(p.upload.is_some(), "250 ms after the last item");
+        p.handle(1, &GCS, &item(&list[1]), 760, &mut ok, &mut out);
+        let ev = p.handle(1, &GCS, &item(&list[2]), 770, &mut ok, &mut out);
         assert!(matches!(ev, Some(MissionEvent::Uploaded { count: 3, .. })));
-        assert_eq!(requests(&out), vec![0, 0, 0, 1, 1, 1, 2]);
+        assert_eq!(requests(&out), vec![0, 0, 0, 1, 1, 1, 1, 1, 2]);
+        // Silence for the protocol timeout ends an upload.
+        let mut out = Vec::new();
+        p.handle(1, &GCS, &count(3), 1000, &mut ok, &mut out);
+        p.poll(1299, &mut out);
+        assert!(acks(&out).is_empty());
+        p.poll(1300, &mut out);
+        assert_eq!(
+            acks(&out)[0].1.mavtype,
+            MavMissionResult::MAV_MISSION_OPERATION_CANCELLED
+        );
     }
 
     #[test]
