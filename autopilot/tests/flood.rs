@@ -11,9 +11,11 @@
 //! system (ignored) and garbage (counted).
 //!
 //! Duration: the issue asks 60 s of simulated flight; `QBALL_FLOOD_S` shortens
-//! it for a quick local run (the default is the issue's 60 s).
-//! `QBALL_FLOOD_OFF=1` runs the same flight without sending anything: the
-//! control run that tells the machine's overruns from the flood's.
+//! it for a quick local run (the default is the issue's 60 s). Before it, the
+//! same hover without the flood (`QBALL_FLOOD_CONTROL_S`, default a third of
+//! the flood's length) gives the tick-time figures the flood's are held to:
+//! median and 99th percentile within 1.5 times the control run's.
+//! `QBALL_FLOOD_OFF=1` runs the control run only.
 //!
 //! Deadline misses. In lockstep the deadline is in simulation time: every
 //! 2 ms IMU sample must be answered before the simulator steps on, and the
@@ -261,14 +263,31 @@ fn loadavg() -> String {
         .unwrap_or_default()
 }
 
-#[test]
-fn flood_of_10k_messages_per_second_while_hovering() {
+/// One hover of `flood_s` of simulated time, with the flood or without (the
+/// control run): its figures and report.
+struct Hover {
+    report: String,
+    rate: f64,
+    worst: [f32; 3],
+    garbage: u64,
+    dropped: u64,
+    missed: u64,
+    rtf: f64,
+    p50_us: u64,
+    p99_us: u64,
+    ticks: u64,
+    overruns: u64,
+    malformed: u64,
+    probe_n: u64,
+    probe_over: u64,
+}
+
+fn hover(flood_on: bool, flood_s: u64) -> Hover {
     let t_start = Instant::now();
-    let flood_s: u64 = std::env::var("QBALL_FLOOD_S")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(60);
-    let mut g = Gcs::start("flood", VehicleOpts::default());
+    let mut g = Gcs::start(
+        if flood_on { "flood" } else { "flood-off" },
+        VehicleOpts::default(),
+    );
     assert!(g.wait_healthy(secs(15)), "no position estimate");
     g.takeoff_and_hover(secs(30));
     assert!(
@@ -284,7 +303,6 @@ fn flood_of_10k_messages_per_second_while_hovering() {
     let sys = g.system_id;
     let pid = g.child.as_ref().expect("vehicle").id();
     let to = g.vehicle.expect("vehicle address");
-    let flood_on = std::env::var("QBALL_FLOOD_OFF").map_or(true, |v| v != "1");
     let drops_before = udp_drops(to.port());
 
     // The flood: a sender thread pacing batches every 1 ms, a reader thread
@@ -420,7 +438,7 @@ fn flood_of_10k_messages_per_second_while_hovering() {
         _ => (f64::NAN, f64::NAN, 0),
     };
     let report = format!(
-        "flood: {sent} messages in {:.1} s of wall time = {rate:.0} msg/s (aim {RATE_HZ}; {send_errors} send errors), \
+        "{}: {sent} messages in {:.1} s of wall time = {rate:.0} msg/s (aim {RATE_HZ}; {send_errors} send errors), \
          {} answers (COMMAND_ACK, PARAM_VALUE) received; {garbage} garbage datagrams\n\
          simulated {sim_s:.1} s in {:.1} s of wall time: real-time factor {:.3}; \
          {missed} control ticks missed in simulation time (lockstep deadline)\n\
@@ -435,6 +453,7 @@ fn flood_of_10k_messages_per_second_while_hovering() {
          {:.2} s of CPU in all\n\
          {} (the flood ran from t = {:.1} s)\n\
          test wall time {:.1} s",
+        if flood_on { "flood" } else { "control run (no flood)" },
         send_wall.as_secs_f64(),
         answers.load(Ordering::Relaxed),
         wall.as_secs_f64(),
@@ -461,70 +480,105 @@ fn flood_of_10k_messages_per_second_while_hovering() {
     assert!(!stderr.contains("panicked"), "panic: {stderr}");
     assert_eq!(code, Some(130), "exit code after SIGINT; stderr: {stderr}");
     assert_eq!(armed, Some(true), "the vehicle stopped flying\n{report}");
-    if !flood_on {
-        eprintln!("control run (no flood): no assertion on the flood");
+    Hover {
+        rtf: sim_s / wall.as_secs_f64(),
+        report,
+        rate,
+        worst,
+        garbage,
+        dropped,
+        missed,
+        p50_us,
+        p99_us,
+        ticks: line.ticks,
+        overruns: line.overruns,
+        malformed: line.malformed,
+        probe_n,
+        probe_over,
+    }
+}
+
+#[test]
+fn flood_of_10k_messages_per_second_while_hovering() {
+    let secs_of = |var: &str, default: u64| {
+        std::env::var(var)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    let flood_s = secs_of("QBALL_FLOOD_S", 60);
+    // The control run: the same hover without the flood, for the tick-time
+    // figures the flood's are compared with (a third of the flood's length:
+    // the percentiles settle within seconds, 500 ticks a second).
+    let off = hover(false, secs_of("QBALL_FLOOD_CONTROL_S", flood_s.div_ceil(3)));
+    if std::env::var("QBALL_FLOOD_OFF").is_ok_and(|v| v == "1") {
+        eprintln!("control run only (QBALL_FLOOD_OFF=1): no assertion on the flood");
         return;
     }
+    let on = hover(true, flood_s);
+    let report = format!("{}\n{}", off.report, on.report);
+    let tol_mm = HOVER_TOL_M * 1e3;
     assert!(
-        rate >= 0.9 * RATE_HZ as f64,
-        "the flood reached only {rate:.0} msg/s\n{report}"
+        on.rate >= 0.9 * RATE_HZ as f64,
+        "the flood reached only {:.0} msg/s\n{report}",
+        on.rate
     );
     assert!(
-        worst.iter().all(|&w| w <= HOVER_TOL_M),
-        "hover left its noise band\n{report}"
+        on.worst.iter().all(|&w| w <= HOVER_TOL_M),
+        "hover left its noise band ({tol_mm} mm)\n{report}"
     );
     // Every garbage datagram the vehicle received is counted (those the
     // kernel dropped never reached it; the drops are of every kind, so this
     // bound is loose by the non-garbage share of them).
     assert!(
-        line.malformed + dropped >= garbage,
-        "garbage not all counted ({} of {garbage}, {dropped} dropped)\n{report}",
-        line.malformed
+        on.malformed + on.dropped >= on.garbage,
+        "garbage not all counted ({} of {}, {} dropped)\n{report}",
+        on.malformed,
+        on.garbage,
+        on.dropped
     );
     // The lockstep deadline: every 2 ms IMU sample answered before the
     // simulator steps on, none skipped, whatever the flood does.
-    assert_eq!(missed, 0, "control ticks missed in lockstep\n{report}");
+    assert_eq!(on.missed, 0, "control ticks missed in lockstep\n{report}");
+    assert_eq!(off.missed, 0, "control ticks missed in lockstep\n{report}");
     // The real-time figure, reported (the issue asks no bound): at --speed 1
     // it is 0.99 on a quiet machine. Only a collapse is a failure.
-    let rtf = sim_s / wall.as_secs_f64();
     assert!(
-        rtf >= 0.5,
-        "real-time factor {rtf:.3} under the flood\n{report}"
+        on.rtf >= 0.5,
+        "real-time factor {:.3} under the flood\n{report}",
+        on.rtf
     );
-    // The control loop's budget. The flood's own work shows in every tick
-    // (each one handles the ~20 datagrams of its 2 ms, capped per socket, and
-    // answers ~8 of them), so it moves the whole tick-time distribution: the
-    // median tick must take under a quarter of the period and 99 % of them
-    // under three quarters. Measured under the flood: median 75-95 us, 99th
-    // percentile 225-315 us, 99.9th 295-1145 us on quiet hours of this VM; on
-    // noisy hours (the probe below seeing about 1 in 1,000) median 170-190 us,
-    // 99th 590-885 us, 99.9th 4-10 ms. The 99.9th is where the host's slow
-    // ticks show (below), so it is reported, not bounded.
+    // The control tick's budget under the flood: its CPU time's median and
+    // 99th percentile within 1.5 times the control run's. The sockets, the
+    // framing and the tlog are the GCS I/O thread's (shell/gcs/io.rs), so
+    // what the flood still costs the tick is the router's handling of the
+    // ~20 messages per tick it dequeues. One histogram bin (5 µs) of slack
+    // for the bin edges. Measured before the I/O thread (the sockets read in
+    // the tick): median 35 → 110 µs, 99th percentile 115 → 285 µs.
+    let bin = 5;
     assert!(
-        p50_us <= 500,
-        "the median tick took {p50_us} us of CPU (period 2000 us)\n{report}"
+        on.p50_us <= off.p50_us * 3 / 2 + bin,
+        "the median tick took {} us of CPU under the flood, {} us without\n{report}",
+        on.p50_us,
+        off.p50_us
     );
     assert!(
-        p99_us <= 1500,
-        "the 99th percentile tick took {p99_us} us of CPU (period 2000 us)\n{report}"
+        on.p99_us <= off.p99_us * 3 / 2 + bin,
+        "the 99th percentile tick took {} us of CPU under the flood, {} us without\n{report}",
+        on.p99_us,
+        off.p99_us
     );
-    // The single ticks over the period in CPU time are the host's: the
-    // probe beside the vehicle, doing fixed work, sees them at the same time
-    // (measured: 0 of 30,000 over 2 ms on a quiet hour of this VM, 20-26 with
-    // a longest of 50-73 ms on a noisy one, when the vehicle had 46-103 with
-    // or without the flood). Such events come per second of CPU run (an
-    // interrupt or a vCPU stall lands on whatever runs), and the vehicle runs
-    // five to ten times the probe's CPU, so the rates are compared per CPU
-    // second: the vehicle's may be twice the probe's. On a quiet hour the
-    // probe sees none, and the floor is one tick in 1,000 (twice the worst
-    // rate measured without a flood then). A flood that reached the loop
-    // would push thousands of ticks over, and would move the percentiles.
-    let vehicle_cpu_s = cpu_per_tick_us * ticks_in_flood * 1e-6;
-    let probe_per_cpu_s = probe_over as f64 / (probe_cpu_us.max(1) as f64 * 1e-6);
-    let allowed = (2.0 * probe_per_cpu_s * vehicle_cpu_s).max(1e-3 * line.ticks as f64);
+    // Ticks over the 2 ms period in CPU time: no more often than the host
+    // noise probe beside the vehicle sees its fixed work go over (an
+    // interrupt or a vCPU stall lands on whatever runs). The probe's rate is
+    // taken at its 95 % upper bound (k + 3 events for k seen: the rule of
+    // three at k = 0), so a quiet hour's zero allows about 3 in the flood's
+    // 30,000 ticks rather than none.
+    let probe_rate = (on.probe_over + 3) as f64 / on.probe_n.max(1) as f64;
+    let allowed = probe_rate * on.ticks as f64;
     assert!(
-        line.overruns as f64 <= allowed,
-        "{} control ticks over the 2 ms period in CPU time (allowed {allowed:.0})\n{report}",
-        line.overruns
+        on.overruns as f64 <= allowed,
+        "{} control ticks over the 2 ms period in CPU time (the probe's rate allows {allowed:.1})\n{report}",
+        on.overruns
     );
 }

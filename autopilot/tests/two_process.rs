@@ -224,6 +224,99 @@ fn same_seed_gives_a_bit_identical_flight() {
     );
 }
 
+/// A ground station attached and idle changes no bit of the flight: the same
+/// seed flown with no one listening on its ground-station link and with a
+/// ground station that receives the vehicle's heartbeats and sends its own
+/// about 200 times a second, which the GCS I/O thread reads, frames and
+/// queues while the flight runs (shell/gcs/io.rs).
+#[test]
+fn an_attached_idle_ground_station_changes_no_bit_of_the_flight() {
+    use std::net::UdpSocket;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    use std::sync::Arc;
+    let logs = scratch("gcs-idle");
+    let gcs = UdpSocket::bind("127.0.0.1:0").expect("gcs socket");
+    gcs.set_read_timeout(Some(Duration::from_millis(5)))
+        .expect("timeout");
+    // Nobody listens on `closed`: the first flight's heartbeats go nowhere.
+    let closed = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free port");
+    let config = |name: &str, port: u16| {
+        let path = logs.join(name);
+        std::fs::write(
+            &path,
+            format!(
+                "[gcs]\nudp_out = [\"127.0.0.1:{port}\"]\napi_udp_out = \"127.0.0.1:{port}\"\n"
+            ),
+        )
+        .expect("config");
+        path.display().to_string()
+    };
+    let alone = config("alone.toml", closed.port());
+    let attached = config("attached.toml", gcs.local_addr().expect("addr").port());
+    let stop = Arc::new(AtomicBool::new(false));
+    let heard = Arc::new(AtomicU64::new(0));
+    let station = {
+        let (stop, heard) = (stop.clone(), heard.clone());
+        std::thread::spawn(move || {
+            use mavlink::dialects::common::*;
+            let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_GCS,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            });
+            let header = mavlink::MavHeader {
+                system_id: 255,
+                component_id: 190,
+                sequence: 0,
+            };
+            let mut frame = Vec::new();
+            mavlink::write_v2_msg(&mut frame, header, &hb).expect("heartbeat frame");
+            let mut buf = [0u8; 512];
+            let mut vehicle = None;
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok((_, from)) = gcs.recv_from(&mut buf) {
+                    heard.fetch_add(1, Ordering::Relaxed);
+                    vehicle = Some(from);
+                }
+                if let Some(v) = vehicle {
+                    let _ = gcs.send_to(&frame, v);
+                }
+            }
+        })
+    };
+    let mut truth = Vec::new();
+    for cfg in [&alone, &attached] {
+        let (v, out) = fly(
+            "table6-setpoint.toml",
+            &["--seed", "9", "--config", cfg],
+            &logs,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let dir = PathBuf::from(v["log_dir"].as_str().unwrap_or(""));
+        truth.push(std::fs::read(dir.join("truth.csv")).expect("truth log"));
+    }
+    stop.store(true, Ordering::Relaxed);
+    station.join().expect("ground station");
+    assert!(
+        heard.load(Ordering::Relaxed) >= 1,
+        "the ground station heard no heartbeat"
+    );
+    assert!(truth[0].len() > 1000);
+    assert!(
+        truth[0] == truth[1],
+        "the flight with a ground station attached differs"
+    );
+}
+
 #[test]
 fn two_instances_fly_side_by_side_on_tcp() {
     let logs = scratch("instances");

@@ -1,14 +1,15 @@
 //! The ground-station side of the vehicle: links, routing, commands, off-board
 //! set-points, parameters, missions and telemetry (docs/mavlink.md).
 //!
-//! [`Gcs::handle_incoming`] runs once per control tick before the commander
-//! updates: it drains every socket and turns each message into a commander
+//! The sockets are the GCS I/O thread's (`io.rs`). [`Gcs::handle_incoming`]
+//! runs once per control tick before the commander updates: it takes the
+//! messages that thread queued and turns each one into a commander
 //! request, a parameter or mission protocol step, or a direct answer (PING,
 //! TIMESYNC, REQUEST_MESSAGE). [`Gcs::send_outgoing`] runs after the control
 //! update: commander events become STATUSTEXT / MISSION_ITEM_REACHED /
 //! MISSION_CURRENT, and the telemetry streams that are due are sent. Both run
 //! on simulation time; the only wall clock here times the mission protocol's
-//! retries (a link property) and stamps the `.tlog`.
+//! retries (a link property).
 
 // Ground stations still send the superseded messages (PING, SET_MODE,
 // MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT): they must be answered.
@@ -196,7 +197,7 @@ impl Gcs {
         param_proto::push_statustext(&mut self.replies, peer, sev, text, &mut self.text_ids);
     }
 
-    /// Drains the sockets and handles every message (module docs).
+    /// Takes the queued messages and handles every one (module docs).
     pub fn handle_incoming(&mut self, v: &mut Vehicle) {
         let mut incoming = std::mem::take(&mut self.incoming);
         incoming.clear();
