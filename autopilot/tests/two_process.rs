@@ -214,6 +214,16 @@ fn same_seed_gives_a_bit_identical_flight() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
+        // The real-time factor has one definition, the one `bench-link`
+        // reads from these reports (shell/bench.rs): simulated time over the
+        // wall time of the whole `fly`, simulator start to shutdown.
+        let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+        let rtf = f("sim_time_s") / f("wall_time_s");
+        assert!(
+            (f("real_time_factor") - rtf).abs() <= 1e-9 * rtf && rtf > 1.0,
+            "real_time_factor {} against sim/wall {rtf}",
+            f("real_time_factor")
+        );
         let dir = PathBuf::from(v["log_dir"].as_str().unwrap_or(""));
         truth.push(std::fs::read(dir.join("truth.csv")).expect("truth log"));
     }

@@ -127,7 +127,7 @@ pub struct Monitor {
 impl Monitor {
     pub fn open(specs: &[super::gcs::links::LinkSpec], system_id: u8) -> std::io::Result<Self> {
         Ok(Self {
-            links: super::gcs::io::LinkPort::open(specs, None, system_id, 1, None, None)?,
+            links: super::gcs::io::LinkPort::open(specs, None, system_id, 1, None, None, None)?,
             next_us: 0,
             sink: Vec::new(),
         })
@@ -143,5 +143,6 @@ impl Monitor {
         self.links.poll(&mut self.sink);
         let msg = super::gcs::telemetry::heartbeat_of(cmd.mode, cmd.armed, cmd.armed);
         self.links.broadcast(msg);
+        self.links.wake();
     }
 }

@@ -9,15 +9,16 @@
 //!  Gcs::flush_replies  ── send ──► outbound ──► encode, sign, send, .tlog
 //! ```
 //!
-//! The tick makes no socket system call and never waits for the ground
-//! station: [`LinkPort::poll`] takes what is queued (at most
+//! The tick makes no socket or file system call and never waits for the
+//! ground station: [`LinkPort::poll`] takes what is queued (at most
 //! [`MAX_INCOMING_PER_POLL`] messages, which bounds a tick's share of a
-//! flood), and [`LinkPort::send`] queues with `try_send`. A full queue drops
-//! the message and counts it ([`LinkCounters::rx_queue_full`],
+//! flood), and [`LinkPort::send`] pushes onto a lock-free queue. A full queue
+//! drops the message and counts it ([`LinkCounters::rx_queue_full`],
 //! [`LinkCounters::tx_queue_full`]), so a flood or a stalled I/O thread costs
 //! messages, never control ticks. The one cost left on the control thread is
-//! waking the I/O thread when it sleeps (an eventfd write inside tokio's
-//! queue, at most once per batch of replies).
+//! waking the I/O thread ([`LinkPort::wake`], once per tick: an eventfd write
+//! inside tokio when that thread sleeps; waking it per message was a tenth of
+//! the tick under the flood test). The `events.log` lines go the same way.
 //!
 //! The peers the I/O thread knows are published as a bit set the control
 //! thread reads lock-free ([`LinkPort::peer_ids`], for the telemetry fan-out),
@@ -30,25 +31,28 @@
 
 use super::links::{Dest, Incoming, LinkCounters, LinkSpec, Links, PeerId};
 use super::tlog::{self, Tlog};
+use crossbeam_queue::ArrayQueue;
 use mavlink::dialects::common::{MavMessage, COMMAND_ACK_DATA};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::io;
+use std::io::Write;
 use std::net::SocketAddr;
 use std::rc::Rc;
-use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{mpsc, watch, Notify};
 
 /// Messages queued from the I/O thread to the control thread. At the flood
 /// test's 10,000 messages per second this is 0.4 s of backlog; the control
 /// thread takes up to [`MAX_INCOMING_PER_POLL`] per tick (128,000 per second
 /// at 500 Hz), so it fills only when the control thread stalls.
 pub const INBOUND_CAPACITY: usize = 4096;
-/// Messages queued from the control thread to the I/O thread (replies and
-/// telemetry: a parameter list at the full rate is a few hundred).
+/// Messages queued from the control thread to the I/O thread (replies,
+/// telemetry and `events.log` lines: a parameter list at the full rate is a
+/// few hundred).
 pub const OUTBOUND_CAPACITY: usize = 4096;
 /// Most messages one [`LinkPort::poll`] hands to the tick. The tick's cost
 /// per message is the router's (about 5 µs for the flood's mix), so 256 is
@@ -74,7 +78,9 @@ enum Out {
         ack: COMMAND_ACK_DATA,
         command: u16,
     },
-    /// Flush the `.tlog`, then answer (at exit).
+    /// One `events.log` line.
+    Event(String),
+    /// Flush the `.tlog` and `events.log`, then answer (at exit).
     Flush(std::sync::mpsc::Sender<()>),
 }
 
@@ -131,10 +137,18 @@ impl Shared {
     }
 }
 
+/// The control thread's outbound queue and the I/O thread's wake-up.
+struct Outbound {
+    queue: ArrayQueue<Out>,
+    wake: Notify,
+    /// The control thread is gone: send what is queued, then end.
+    closed: AtomicBool,
+}
+
 /// The I/O thread and its queues.
 struct Thread {
     inbound: mpsc::Receiver<Incoming>,
-    outbound: Option<mpsc::Sender<Out>>,
+    outbound: Arc<Outbound>,
     key: watch::Sender<Option<[u8; 32]>>,
     shared: Arc<Shared>,
     join: Option<std::thread::JoinHandle<()>>,
@@ -148,6 +162,8 @@ pub struct LinkPort {
     /// Framing on the calling thread: the socket-free port's whole link, and
     /// [`LinkPort::ingest_datagram`] (the fuzz target's entry) on either.
     local: Links,
+    /// `events.log` of a port without a thread (written on the calling thread).
+    events: Option<std::io::BufWriter<std::fs::File>>,
     signing: bool,
     tx_queue_full: u64,
 }
@@ -170,7 +186,7 @@ impl LinkPort {
     /// Binds the UDP links and the TCP server and starts the I/O thread (no
     /// thread without sockets). A link that cannot bind is an error naming it
     /// (the operator asked for it). `tlog` records every frame sent and
-    /// received.
+    /// received; `events` gets the [`LinkPort::log_event`] lines.
     pub fn open(
         specs: &[LinkSpec],
         tcp_port: Option<u16>,
@@ -178,6 +194,7 @@ impl LinkPort {
         component_id: u8,
         signing: Option<[u8; 32]>,
         tlog: Option<Tlog>,
+        events: Option<std::fs::File>,
     ) -> io::Result<Self> {
         let mut udp = Vec::new();
         for spec in specs {
@@ -196,13 +213,16 @@ impl LinkPort {
         let fixed: Vec<Option<SocketAddr>> = udp.iter().map(|(_, f)| *f).collect();
         let mut local = Links::new(&fixed, system_id, component_id);
         local.set_signing_key(signing);
+        let events = events.map(std::io::BufWriter::new);
         let mut port = Self {
             thread: None,
             local,
+            events: None,
             signing: signing.is_some(),
             tx_queue_full: 0,
         };
         if udp.is_empty() && listener.is_none() {
+            port.events = events;
             return Ok(port);
         }
         let mut core = Links::new(&fixed, system_id, component_id);
@@ -239,7 +259,11 @@ impl LinkPort {
         let mut seen = u64::MAX;
         shared.publish(&core, &mut seen);
         let (in_tx, in_rx) = mpsc::channel(INBOUND_CAPACITY);
-        let (out_tx, out_rx) = mpsc::channel(OUTBOUND_CAPACITY);
+        let outbound = Arc::new(Outbound {
+            queue: ArrayQueue::new(OUTBOUND_CAPACITY),
+            wake: Notify::new(),
+            closed: AtomicBool::new(false),
+        });
         let (key_tx, key_rx) = watch::channel(signing);
         let io = Io {
             core,
@@ -248,15 +272,17 @@ impl LinkPort {
             inbound: in_tx,
             shared: shared.clone(),
             tlog,
+            events,
             scratch: Vec::new(),
             seen,
         };
+        let out_rx = outbound.clone();
         let join = std::thread::Builder::new()
             .name("gcs-io".into())
             .spawn(move || io_main(rt, io, udp_rx, listener, out_rx, key_rx))?;
         port.thread = Some(Thread {
             inbound: in_rx,
-            outbound: Some(out_tx),
+            outbound,
             key: key_tx,
             shared,
             join: Some(join),
@@ -297,9 +323,9 @@ impl LinkPort {
     }
 
     fn queue(&mut self, o: Out) {
-        match self.thread.as_mut().and_then(|t| t.outbound.as_ref()) {
-            Some(tx) => {
-                if tx.try_send(o).is_err() {
+        match self.thread.as_ref() {
+            Some(t) => {
+                if t.outbound.queue.push(o).is_err() {
                     self.tx_queue_full += 1;
                 }
             }
@@ -318,11 +344,31 @@ impl LinkPort {
                 Out::AckUnknown { ack, command, .. } => {
                     let _ = self.local.ack_for_unknown(&ack, command);
                 }
+                Out::Event(line) => write_event(&mut self.events, &line),
                 Out::Flush(done) => {
+                    if let Some(f) = self.events.as_mut() {
+                        let _ = f.flush();
+                    }
                     let _ = done.send(());
                 }
             },
         }
+    }
+
+    /// Wakes the I/O thread for what was queued since the last wake (once
+    /// per tick: the control thread's one system call for the ground station,
+    /// and only when that thread sleeps).
+    pub fn wake(&self) {
+        if let Some(t) = &self.thread {
+            if !t.outbound.queue.is_empty() {
+                t.outbound.wake.notify_one();
+            }
+        }
+    }
+
+    /// Appends a line to `events.log` (written and flushed by the I/O thread).
+    pub fn log_event(&mut self, line: String) {
+        self.queue(Out::Event(line));
     }
 
     /// Sends `msg` to one peer.
@@ -401,6 +447,7 @@ impl LinkPort {
     pub fn flush(&mut self) {
         let (done, wait) = std::sync::mpsc::channel();
         self.queue(Out::Flush(done));
+        self.wake();
         let _ = wait.recv_timeout(Duration::from_secs(2));
     }
 }
@@ -410,7 +457,10 @@ impl Drop for LinkPort {
     /// flushes the `.tlog` and ends) and waits for the thread.
     fn drop(&mut self) {
         if let Some(t) = self.thread.as_mut() {
-            t.outbound = None;
+            t.outbound
+                .closed
+                .store(true, std::sync::atomic::Ordering::Release);
+            t.outbound.wake.notify_one();
             if let Some(j) = t.join.take() {
                 let _ = j.join();
             }
@@ -426,6 +476,7 @@ struct Io {
     inbound: mpsc::Sender<Incoming>,
     shared: Arc<Shared>,
     tlog: Option<Tlog>,
+    events: Option<std::io::BufWriter<std::fs::File>>,
     scratch: Vec<Incoming>,
     /// The peer generation last published.
     seen: u64,
@@ -528,9 +579,13 @@ impl Io {
                     self.record(&f);
                 }
             }
+            Out::Event(line) => write_event(&mut self.events, &line),
             Out::Flush(done) => {
                 if let Some(t) = self.tlog.as_mut() {
                     t.flush();
+                }
+                if let Some(f) = self.events.as_mut() {
+                    let _ = f.flush();
                 }
                 let _ = done.send(());
             }
@@ -553,7 +608,7 @@ fn io_main(
     io: Io,
     udp: Vec<tokio::net::UdpSocket>,
     listener: Option<tokio::net::TcpListener>,
-    mut outbound: mpsc::Receiver<Out>,
+    outbound: Arc<Outbound>,
     mut key: watch::Receiver<Option<[u8; 32]>>,
 ) {
     let io = Rc::new(RefCell::new(io));
@@ -569,16 +624,20 @@ fn io_main(
         hand_off.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             tokio::select! {
-                o = outbound.recv() => {
-                    let Some(o) = o else { break };
+                () = outbound.wake.notified() => {
                     let mut s = io.borrow_mut();
                     s.apply_key(&mut key);
-                    s.out(o);
-                    // The rest of the batch without going back to sleep.
-                    while let Ok(o) = outbound.try_recv() {
+                    while let Some(o) = outbound.queue.pop() {
                         s.out(o);
                     }
                     s.publish();
+                    if outbound.closed.load(std::sync::atomic::Ordering::Acquire) {
+                        // Anything pushed before `closed` was set is out.
+                        while let Some(o) = outbound.queue.pop() {
+                            s.out(o);
+                        }
+                        break;
+                    }
                 }
                 Ok(()) = key.changed() => io.borrow_mut().apply_key(&mut key),
                 _ = hand_off.tick() => {
@@ -592,6 +651,18 @@ fn io_main(
     let mut s = io.borrow_mut();
     if let Some(t) = s.tlog.as_mut() {
         t.flush();
+    }
+    if let Some(f) = s.events.as_mut() {
+        let _ = f.flush();
+    }
+}
+
+/// One `events.log` line, flushed at once: events are rare, and a crash must
+/// not lose the reason it happened.
+fn write_event(f: &mut Option<std::io::BufWriter<std::fs::File>>, line: &str) {
+    if let Some(f) = f.as_mut() {
+        let _ = writeln!(f, "{line}");
+        let _ = f.flush();
     }
 }
 
@@ -650,5 +721,89 @@ async fn tcp_writer(mut w: tokio::net::tcp::OwnedWriteHalf, mut frames: mpsc::Re
         if w.write_all(&f).await.is_err() {
             break;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::*;
+    use std::net::UdpSocket;
+    use std::time::Instant;
+
+    fn hb_frame() -> Vec<u8> {
+        let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        });
+        let h = mavlink::MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let mut b = Vec::new();
+        mavlink::write_v2_msg(&mut b, h, &msg).unwrap();
+        b
+    }
+
+    #[test]
+    fn a_full_inbound_queue_drops_and_counts() {
+        let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut port = LinkPort::open(
+            &[LinkSpec::UdpOut(gcs.local_addr().unwrap())],
+            None,
+            1,
+            1,
+            None,
+            None,
+            None,
+        )
+        .unwrap();
+        let to = port.udp_local_addr(0).unwrap();
+        let n = INBOUND_CAPACITY + 100;
+        let f = hb_frame();
+        // Nobody polls: the first INBOUND_CAPACITY wait, the rest are dropped.
+        for k in (0..n).step_by(32) {
+            for _ in k..(k + 32).min(n) {
+                gcs.send_to(&f, to).unwrap();
+            }
+            let want = (k + 32).min(n) as u64;
+            let t0 = Instant::now();
+            while port.counters().rx_msgs < want && t0.elapsed() < Duration::from_secs(2) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        let c = port.counters();
+        assert_eq!(c.rx_msgs, n as u64, "every datagram read and framed");
+        assert_eq!(c.rx_queue_full, 100, "the overflow counted");
+        let mut got = Vec::new();
+        while got.len() < n {
+            let before = got.len();
+            port.poll(&mut got);
+            if got.len() == before {
+                break;
+            }
+        }
+        assert_eq!(got.len(), INBOUND_CAPACITY, "the queue's worth delivered");
+    }
+
+    #[test]
+    fn a_port_without_sockets_starts_no_thread_and_still_frames() {
+        let mut port = LinkPort::open(&[], None, 1, 1, None, None, None).unwrap();
+        assert!(port.thread.is_none());
+        let mut got = Vec::new();
+        port.ingest_datagram(3, &hb_frame(), &mut got);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].peer, 3);
+        port.broadcast(MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        port.send(0, MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        // Peer 0 does not exist: a send error, as on a socket.
+        assert_eq!(port.counters().tx_errors, 1);
+        assert_eq!(port.counters().tx_queue_full, 0);
+        port.flush(); // answers at once
     }
 }

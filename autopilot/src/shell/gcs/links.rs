@@ -673,7 +673,7 @@ mod tests {
     fn udp_answers_the_sender_and_counts_garbage() {
         let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
         let spec = LinkSpec::UdpOut(gcs.local_addr().unwrap());
-        let mut links = LinkPort::open(&[spec], None, 1, 1, None, None).unwrap();
+        let mut links = LinkPort::open(&[spec], None, 1, 1, None, None, None).unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
         // A second ground station that sends first.
         let other = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -693,6 +693,7 @@ mod tests {
         assert!(links.counters().rx_bad >= 1);
         assert_eq!(links.peer_ids().len(), 2, "fixed peer + the sender");
         links.send(got[0].peer, hb());
+        links.wake();
         other
             .set_read_timeout(Some(Duration::from_secs(2)))
             .unwrap();
@@ -702,6 +703,7 @@ mod tests {
         assert!(n > 12);
         // The fixed peer hears broadcasts.
         links.broadcast(hb());
+        links.wake();
         gcs.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         assert!(gcs.recv_from(&mut b).is_ok());
     }
@@ -714,6 +716,7 @@ mod tests {
             None,
             1,
             1,
+            None,
             None,
             None,
         )
@@ -751,6 +754,7 @@ mod tests {
             1,
             None,
             None,
+            None,
         )
         .unwrap();
         let port = links.udp_local_addr(0).unwrap().port();
@@ -769,6 +773,7 @@ mod tests {
         assert_eq!(links.counters().rx_bad, 3, "each junk datagram counted");
         assert_eq!(links.peer_ids().len(), 1, "only the fixed peer");
         links.broadcast(hb());
+        links.wake();
         junk.set_read_timeout(Some(Duration::from_millis(200)))
             .unwrap();
         let mut b = [0u8; 300];
@@ -783,7 +788,7 @@ mod tests {
 
     #[test]
     fn tcp_counts_each_stretch_of_junk_once() {
-        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None).unwrap();
+        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None, None).unwrap();
         let addr = links.tcp_local_addr().unwrap();
         let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
         let mut bad_crc = frame(&hb(), false);
@@ -827,7 +832,7 @@ mod tests {
 
     #[test]
     fn tcp_reassembles_split_frames() {
-        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None).unwrap();
+        let mut links = LinkPort::open(&[], Some(0), 1, 1, None, None, None).unwrap();
         let addr = links.tcp_local_addr().unwrap();
         let mut c = TcpStream::connect(("127.0.0.1", addr.port())).unwrap();
         let f = frame(&hb(), false);
@@ -840,6 +845,7 @@ mod tests {
         assert_eq!(got2.len(), 1);
         assert_eq!(links.counters().rx_bad, 0, "a split frame is no junk");
         links.send(got2[0].peer, hb());
+        links.wake();
         c.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         let mut b = [0u8; 64];
         assert!(c.read(&mut b).unwrap() > 0);
@@ -874,6 +880,7 @@ mod tests {
             None,
             1,
             1,
+            None,
             None,
             None,
         )
@@ -937,6 +944,7 @@ mod tests {
             1,
             1,
             Some(key),
+            None,
             None,
         )
         .unwrap();

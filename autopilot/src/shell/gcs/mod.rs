@@ -98,7 +98,6 @@ pub struct Gcs {
     next_heartbeat_us: u64,
     /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
     next_orbit_status_us: u64,
-    events: Option<std::io::BufWriter<std::fs::File>>,
     param_file: PathBuf,
     signing_key_file: Option<PathBuf>,
     wall0: Instant,
@@ -127,6 +126,9 @@ impl Gcs {
             component: 1,
         };
         let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
+        let events = setup
+            .log_dir
+            .and_then(|d| std::fs::File::create(d.join("events.log")).ok());
         let links = LinkPort::open(
             &setup.links,
             setup.tcp_port,
@@ -134,11 +136,8 @@ impl Gcs {
             ids.component,
             setup.signing.as_ref().map(|(k, _)| *k),
             tlog,
+            events,
         )?;
-        let events = setup
-            .log_dir
-            .and_then(|d| std::fs::File::create(d.join("events.log")).ok())
-            .map(std::io::BufWriter::new);
         Ok(Self {
             links,
             ids,
@@ -154,7 +153,6 @@ impl Gcs {
             acks: commands::AckCache::default(),
             next_heartbeat_us: 0,
             next_orbit_status_us: 0,
-            events,
             param_file: setup.param_file.clone(),
             signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
@@ -187,10 +185,8 @@ impl Gcs {
     /// Each line is flushed at once: events are rare, and a crash must not lose
     /// the reason it happened.
     pub fn log_event(&mut self, t_us: u64, text: &str) {
-        if let Some(f) = self.events.as_mut() {
-            let _ = writeln!(f, "{:.3} {text}", t_us as f64 * 1e-6);
-            let _ = f.flush();
-        }
+        self.links
+            .log_event(format!("{:.3} {text}", t_us as f64 * 1e-6));
     }
 
     fn text_to(&mut self, peer: usize, sev: MavSeverity, text: &str) {
@@ -792,6 +788,9 @@ impl Gcs {
             }
         }
         self.flush_replies();
+        // The tick's one wake-up of the I/O thread, for everything this tick
+        // queued (handle_incoming's answers too).
+        self.links.wake();
     }
 
     fn flush_replies(&mut self) {
@@ -815,9 +814,6 @@ impl Gcs {
 
     /// Flushes the logs (at exit; `events.log` is flushed per line anyway).
     pub fn flush(&mut self) {
-        if let Some(f) = self.events.as_mut() {
-            let _ = f.flush();
-        }
         self.links.flush();
     }
 }
