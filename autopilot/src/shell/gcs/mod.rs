@@ -1,14 +1,15 @@
 //! The ground-station side of the vehicle: links, routing, commands, off-board
 //! set-points, parameters, missions and telemetry (docs/mavlink.md).
 //!
-//! [`Gcs::handle_incoming`] runs once per control tick before the commander
-//! updates: it drains every socket and turns each message into a commander
+//! The sockets are the GCS I/O thread's (`io.rs`). [`Gcs::handle_incoming`]
+//! runs once per control tick before the commander updates: it takes the
+//! messages that thread queued and turns each one into a commander
 //! request, a parameter or mission protocol step, or a direct answer (PING,
 //! TIMESYNC, REQUEST_MESSAGE). [`Gcs::send_outgoing`] runs after the control
 //! update: commander events become STATUSTEXT / MISSION_ITEM_REACHED /
 //! MISSION_CURRENT, and the telemetry streams that are due are sent. Both run
 //! on simulation time; the only wall clock here times the mission protocol's
-//! retries (a link property) and stamps the `.tlog`.
+//! retries (a link property).
 
 // Ground stations still send the superseded messages (PING, SET_MODE,
 // MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT): they must be answered.
@@ -17,6 +18,7 @@
 pub mod ardupilot;
 pub mod commands;
 pub mod fuzz;
+pub mod io;
 pub mod links;
 pub mod mission_frames;
 pub mod mission_proto;
@@ -25,7 +27,8 @@ pub mod plans;
 pub mod telemetry;
 pub mod tlog;
 
-use self::links::{Decoded, Incoming, LinkSpec, Links, PeerId};
+use self::io::LinkPort;
+use self::links::{Decoded, Incoming, LinkSpec, PeerId};
 use self::param_proto::{Ids, ParamEvent, ParamProtocol, Reply, TextIds, ALL_PEERS};
 use self::telemetry::{Schedule, Snapshot};
 use crate::commander::{Commander, CommanderConfig, Event, Severity};
@@ -78,7 +81,7 @@ const DISARMED_ONLY: &[&str] = &["CTRL_TYPE"];
 
 /// The ground-station side; see the module docs.
 pub struct Gcs {
-    links: Links,
+    links: LinkPort,
     ids: Ids,
     origin: simlink::frames::GeoOrigin,
     params: ParamProtocol,
@@ -95,8 +98,6 @@ pub struct Gcs {
     next_heartbeat_us: u64,
     /// ORBIT_EXECUTION_STATUS goes out at 2 Hz while an orbit is flown.
     next_orbit_status_us: u64,
-    events: Option<std::io::BufWriter<std::fs::File>>,
-    tlog: Option<tlog::Tlog>,
     param_file: PathBuf,
     signing_key_file: Option<PathBuf>,
     wall0: Instant,
@@ -125,13 +126,19 @@ impl Gcs {
             system: setup.system_id,
             component: 1,
         };
-        let mut links = Links::open(&setup.links, setup.tcp_port, ids.system, ids.component)?;
-        links.set_signing_key(setup.signing.as_ref().map(|(k, _)| *k));
+        let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
         let events = setup
             .log_dir
-            .and_then(|d| std::fs::File::create(d.join("events.log")).ok())
-            .map(std::io::BufWriter::new);
-        let tlog = setup.log_dir.and_then(|d| tlog::Tlog::create(d).ok());
+            .and_then(|d| std::fs::File::create(d.join("events.log")).ok());
+        let links = LinkPort::open(
+            &setup.links,
+            setup.tcp_port,
+            ids.system,
+            ids.component,
+            setup.signing.as_ref().map(|(k, _)| *k),
+            tlog,
+            events,
+        )?;
         Ok(Self {
             links,
             ids,
@@ -147,8 +154,6 @@ impl Gcs {
             acks: commands::AckCache::default(),
             next_heartbeat_us: 0,
             next_orbit_status_us: 0,
-            events,
-            tlog,
             param_file: setup.param_file.clone(),
             signing_key_file: setup.signing.as_ref().map(|(_, p)| p.clone()),
             wall0: Instant::now(),
@@ -168,8 +173,8 @@ impl Gcs {
         self.flavour == crate::flavour::Flavour::Ardupilot
     }
 
-    /// The link sockets (tests read the bound ports).
-    pub fn links(&self) -> &Links {
+    /// The links (their counters; tests read the bound ports).
+    pub fn links(&self) -> &LinkPort {
         &self.links
     }
 
@@ -181,17 +186,15 @@ impl Gcs {
     /// Each line is flushed at once: events are rare, and a crash must not lose
     /// the reason it happened.
     pub fn log_event(&mut self, t_us: u64, text: &str) {
-        if let Some(f) = self.events.as_mut() {
-            let _ = writeln!(f, "{:.3} {text}", t_us as f64 * 1e-6);
-            let _ = f.flush();
-        }
+        self.links
+            .log_event(format!("{:.3} {text}", t_us as f64 * 1e-6));
     }
 
     fn text_to(&mut self, peer: usize, sev: MavSeverity, text: &str) {
         param_proto::push_statustext(&mut self.replies, peer, sev, text, &mut self.text_ids);
     }
 
-    /// Drains the sockets and handles every message (module docs).
+    /// Takes the queued messages and handles every one (module docs).
     pub fn handle_incoming(&mut self, v: &mut Vehicle) {
         let mut incoming = std::mem::take(&mut self.incoming);
         incoming.clear();
@@ -617,12 +620,7 @@ impl Gcs {
             // Replies go out in order: flush what is queued, then this one.
             self.flush_replies();
             if let MavMessage::COMMAND_ACK(a) = &msg {
-                if let (Some(f), Some(t)) = (
-                    self.links.send_ack_for_unknown(m.peer, a, cmd.command),
-                    self.tlog.as_mut(),
-                ) {
-                    t.record(tlog::unix_us_now(), &f);
-                }
+                self.links.send_ack_for_unknown(m.peer, a, cmd.command);
             }
             return;
         }
@@ -797,6 +795,9 @@ impl Gcs {
             }
         }
         self.flush_replies();
+        // The tick's one wake-up of the I/O thread, for everything this tick
+        // queued (handle_incoming's answers too).
+        self.links.wake();
     }
 
     fn flush_replies(&mut self) {
@@ -806,36 +807,21 @@ impl Gcs {
                 ardupilot::dress(&mut r.msg, &self.copter);
             }
         }
-        for r in &replies {
-            let frame = if r.peer == ALL_PEERS {
-                self.links.broadcast(&r.msg)
+        // Queued for the I/O thread, which encodes, signs, sends and logs
+        // them (io.rs).
+        for r in replies.drain(..) {
+            if r.peer == ALL_PEERS {
+                self.links.broadcast(r.msg);
             } else {
-                self.links.send(r.peer, &r.msg)
-            };
-            if let (Some(t), Some(f)) = (self.tlog.as_mut(), frame) {
-                t.record(tlog::unix_us_now(), &f);
+                self.links.send(r.peer, r.msg);
             }
         }
         self.replies = replies;
-        self.replies.clear();
-        for f in self.links.take_received_frames() {
-            if let Some(t) = self.tlog.as_mut() {
-                t.record(tlog::unix_us_now(), &f);
-            }
-        }
-        if let Some(t) = self.tlog.as_mut() {
-            t.hand_off();
-        }
     }
 
     /// Flushes the logs (at exit; `events.log` is flushed per line anyway).
     pub fn flush(&mut self) {
-        if let Some(f) = self.events.as_mut() {
-            let _ = f.flush();
-        }
-        if let Some(t) = self.tlog.as_mut() {
-            t.flush();
-        }
+        self.links.flush();
     }
 }
 
