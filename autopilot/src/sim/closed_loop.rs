@@ -10,9 +10,9 @@ use mission::FlatOutput;
 use sitl::{Plant, RigidBodyState, Sensors};
 
 /// Seed of the sensor streams derived from a run's seed (the plant gets the seed
-/// itself); the same derivation as `sitl::Stepper`, so a two-process flight sees
-/// the same noise as the in-process one.
-pub const SENSOR_SEED_XOR: u64 = 0x5eed_5e45_0000_0001;
+/// itself): `sitl::Stepper`'s own, so a two-process flight sees the same noise
+/// as the in-process one.
+pub use sitl::stepper::SENSOR_SEED_XOR;
 
 /// Why a closed loop could not be built.
 #[derive(Debug, thiserror::Error)]
