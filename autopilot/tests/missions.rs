@@ -132,3 +132,63 @@ fn lars_flies_position_steps_in_every_direction() {
     }
     eprintln!("lowest height over the 32 steps: {worst_z:.3} m");
 }
+
+fn lissajous() -> MissionFile {
+    let text = shipped_missions()
+        .into_iter()
+        .find(|(n, _)| *n == "appendix-b-lissajous")
+        .map(|(_, t)| t)
+        .expect("shipped");
+    MissionFile::from_toml_str(text).expect("valid")
+}
+
+/// The in-process loop is `sitl::Stepper` with the transport taken out, so the
+/// link faults of `[sim.faults]` act in one process too (they used to be
+/// skipped there): motion capture lost for good in the hover flies the
+/// commander's blind descent to the floor and disarms, as through MAVLink.
+#[test]
+fn in_process_flights_see_the_link_faults() {
+    let file = lissajous();
+    let mut cfg = Config::default();
+    cfg.sim.faults.mocap_dropout_start_s = Some(6.0);
+    cfg.sim.faults.mocap_dropout_duration_s = f64::INFINITY;
+    let mut last = None;
+    let mut blind_ticks = 0u64;
+    let report = fly::fly(&cfg, &file, 1, |t| {
+        last = Some(t.truth);
+        // The blind descent flies a level hold of the estimate, no trajectory.
+        if t.time_us > 6_500_000 && t.phase == Some(mission::Phase::Land) {
+            blind_ticks += 1;
+        }
+    })
+    .expect("flies");
+    assert!(
+        !report.completed,
+        "a mission that lost its position must not complete"
+    );
+    assert!(!report.crashed, "the blind descent lands: {report:?}");
+    let t = last.expect("ticks");
+    assert!(t.pos_m.z < 0.01, "rests on the floor, z = {}", t.pos_m.z);
+    assert!(blind_ticks > 500, "{blind_ticks} blind-descent ticks");
+    let v = report.touchdown_speed_mps.unwrap_or(f64::NAN);
+    assert!(v < 0.5, "blind touchdown {v} m/s");
+
+    // 20 % of the motion-capture samples lost: the flight still tracks.
+    let mut cfg = Config::default();
+    cfg.sim.faults.mocap_loss_prob = 0.2;
+    let lossy = fly::fly(&cfg, &file, 1, |_| {}).expect("flies");
+    let clean = fly::fly(&Config::default(), &file, 1, |_| {}).expect("flies");
+    assert!(lossy.completed);
+    let rms = |r: &autopilot::flight::FlightReport| {
+        r.phases
+            .iter()
+            .find(|p| p.name == "track")
+            .map_or(f64::NAN, |p| p.rms_error_m)
+    };
+    assert_ne!(rms(&lossy), rms(&clean), "the losses changed nothing");
+    assert!(
+        rms(&lossy) < 0.03,
+        "track RMS {} m with 20 % loss",
+        rms(&lossy)
+    );
+}

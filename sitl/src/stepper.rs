@@ -96,6 +96,15 @@ impl Stepper {
         });
     }
 
+    /// Puts the vehicle in `state` (e.g. hovering in the air, the paper's
+    /// scenarios) with every rotor settled at `rotor_force_n`, N, and returns
+    /// the samples there, as [`Stepper::start`].
+    pub fn start_at(&mut self, state: RigidBodyState, rotor_force_n: f64) -> StepOutput {
+        self.plant.set_state(state);
+        self.plant.settle_actuators(&[rotor_force_n; 4]);
+        self.start()
+    }
+
     /// The samples at the current time (t = 0 for a fresh stepper): the IMU and,
     /// since it is due at every multiple of its period, the mocap.
     pub fn start(&mut self) -> StepOutput {

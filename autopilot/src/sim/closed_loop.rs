@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::control::{ControlOutput, Controller, VehicleState};
 use crate::pilot::{Pilot, PilotOutput};
 use mission::FlatOutput;
-use sitl::{Plant, RigidBodyState, Sensors};
+use sitl::{Plant, RigidBodyState, StepOutput, Stepper};
 
 /// Seed of the sensor streams derived from a run's seed (the plant gets the seed
 /// itself): `sitl::Stepper`'s own, so a two-process flight sees the same noise
@@ -42,12 +42,13 @@ pub struct Tick {
     pub phase: Option<mission::Phase>,
 }
 
-/// Plant, sensors and the pilot in lockstep.
+/// The simulator's lockstep unit (`sitl::Stepper`: plant, sensors and the link
+/// faults of `[sim.faults]`) and the pilot, with the transport taken out: the
+/// same samples, in the same order, that `sitl` sends over the link.
 pub struct ClosedLoop {
-    plant: Plant,
-    sensors: Sensors,
+    stepper: Stepper,
     pilot: Pilot,
-    steps_per_tick: u32,
+    imu_per_tick: u32,
     control_dt_s: f64,
 }
 
@@ -56,53 +57,59 @@ impl ClosedLoop {
     pub fn new(cfg: &Config, seed: u64) -> Result<Self, SetupError> {
         cfg.validate()
             .map_err(|e| SetupError::Config(e.to_string()))?;
-        let plant =
-            Plant::new(&cfg.sim, seed).map_err(|e| SetupError::Config(format!("sim.{e}")))?;
-        let dt_us = plant.physics_dt_us();
-        let sensors = Sensors::new(&cfg.sim.sensors, dt_us, seed ^ SENSOR_SEED_XOR)
-            .map_err(|e| SetupError::Config(format!("sim.sensors.{e}")))?;
+        let stepper =
+            Stepper::new(&cfg.sim, seed).map_err(|e| SetupError::Config(format!("sim.{e}")))?;
+        let imu_us = stepper.imu_period_us();
         let period_us = 1e6 / cfg.autopilot.control_rate_hz;
-        let steps = period_us / dt_us as f64;
-        if (steps - steps.round()).abs() > 1e-9 || steps.round() < 1.0 {
+        let ticks = period_us / imu_us as f64;
+        if (ticks - ticks.round()).abs() > 1e-9 || ticks.round() < 1.0 {
             return Err(SetupError::Config(format!(
-                "autopilot.control_rate_hz: period {period_us} µs is not a whole number of physics steps of {dt_us} µs"
+                "autopilot.control_rate_hz: period {period_us} µs is not a whole number of IMU periods of {imu_us} µs (sim.sensors.imu_rate_hz)"
             )));
         }
         Ok(Self {
-            plant,
-            sensors,
+            stepper,
             pilot: Pilot::new(&cfg.autopilot),
-            steps_per_tick: steps.round() as u32,
-            control_dt_s: steps.round() * dt_us as f64 * 1e-6,
+            imu_per_tick: ticks.round() as u32,
+            control_dt_s: ticks.round() * imu_us as f64 * 1e-6,
         })
     }
 
     /// Puts the vehicle in `state` with every rotor at `rotor_force_n` (e.g. hover in
     /// the air for the paper's scenarios), and samples the sensors once there.
     pub fn start_at(&mut self, state: RigidBodyState, rotor_force_n: f64) {
-        self.plant.set_state(state);
-        self.plant.settle_actuators(&[rotor_force_n; 4]);
         self.pilot.reset();
-        let frame = self.sensors.sample(&self.plant);
-        self.feed(frame);
+        let out = self.stepper.start_at(state, rotor_force_n);
+        self.feed(&out);
     }
 
-    fn feed(&mut self, frame: sitl::SensorFrame) {
-        if let Some(imu) = frame.imu {
-            self.pilot
-                .on_imu(imu.time_us, imu.gyro_radps, imu.accel_mps2);
-        }
-        if let Some(m) = frame.mocap {
+    /// One lockstep step's samples: the IMU sample that ends the step, then
+    /// the motion capture if one was delivered. At a shared instant the gyro
+    /// first propagates the attitude to it and the fresh fix then replaces it
+    /// (the order the paper's tables were reproduced with). The two-process
+    /// loop receives the fix first (sitl sends the IMU sample last, to close
+    /// the batch); at a shared instant that skips the propagation and moves
+    /// the noisy rows of Tables 4-5 in their third digit (e.g. LARS S σz
+    /// 7.4531 → 7.4722 mm), which is why this order is kept here.
+    fn feed(&mut self, out: &StepOutput) {
+        self.pilot
+            .on_imu(out.imu.time_us, out.imu.gyro_radps, out.imu.accel_mps2);
+        if let Some(m) = out.mocap {
             self.pilot.on_mocap(m.time_us, m.pos_m, m.vel_mps, m.rot);
         }
     }
 
     pub fn time_us(&self) -> u64 {
-        self.plant.time_us()
+        self.stepper.time_us()
     }
 
     pub fn plant(&self) -> &Plant {
-        &self.plant
+        self.stepper.plant()
+    }
+
+    /// What the link faults did so far (mocap lost, dropped out, delivered).
+    pub fn mocap_fault_stats(&self) -> sitl::faults::MocapFaultStats {
+        self.stepper.mocap_fault_stats()
     }
 
     pub fn controller(&self) -> &dyn Controller {
@@ -127,17 +134,17 @@ impl ClosedLoop {
 
     /// The current estimate.
     pub fn estimate(&self) -> Option<VehicleState> {
-        self.pilot.estimate(self.plant.time_us())
+        self.pilot.estimate(self.stepper.time_us())
     }
 
     /// The estimator's health now (motion capture fresh).
     pub fn healthy(&self) -> bool {
-        self.pilot.healthy(self.plant.time_us())
+        self.pilot.healthy(self.stepper.time_us())
     }
 
     /// One control period with set-point `sp`; motors off when `armed` is false.
     pub fn tick(&mut self, sp: &FlatOutput, armed: bool) -> Tick {
-        let time_us = self.plant.time_us();
+        let time_us = self.stepper.time_us();
         let out = self.pilot.control(time_us, sp, armed, self.control_dt_s);
         self.step_with(time_us, sp, out)
     }
@@ -145,25 +152,24 @@ impl ClosedLoop {
     /// One control period of the commander's blind descent (motion capture
     /// lost in flight), as the two-process loop flies it.
     pub fn tick_blind_descent(&mut self) -> Tick {
-        let time_us = self.plant.time_us();
+        let time_us = self.stepper.time_us();
         let out = self.pilot.control_blind_descent(
             time_us,
             crate::commander::BLIND_DESCENT_MPS,
             self.control_dt_s,
         );
         let sp = out.estimate.map_or_else(
-            || FlatOutput::hold(self.plant.state().pos_m, 0.0),
+            || FlatOutput::hold(self.stepper.plant().state().pos_m, 0.0),
             |e| FlatOutput::hold(e.pos_m, 0.0),
         );
         self.step_with(time_us, &sp, out)
     }
 
     fn step_with(&mut self, time_us: u64, sp: &FlatOutput, out: PilotOutput) -> Tick {
-        let truth = *self.plant.state();
-        for _ in 0..self.steps_per_tick {
-            self.plant.step(&out.rotor_cmd_n);
-            let frame = self.sensors.sample(&self.plant);
-            self.feed(frame);
+        let truth = *self.stepper.plant().state();
+        for _ in 0..self.imu_per_tick {
+            let step = self.stepper.advance(&out.rotor_cmd_n);
+            self.feed(&step);
         }
         Tick {
             time_us,
