@@ -389,8 +389,8 @@ impl Session<'_> {
         driver.gcs.log_event(
             stats.last_t_us,
             &format!(
-                "LINKS {} frames in, {} dropped as malformed, {} by the signing policy; {} control ticks, {} over the period in CPU time",
-                c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns
+                "LINKS {} frames in, {} dropped as malformed, {} by the signing policy; {} control ticks, {} over the period in CPU time; queues full: {} received messages dropped, {} replies dropped",
+                c.rx_msgs, c.rx_bad, c.rx_unsigned, stats.ticks, stats.overruns, c.rx_queue_full, c.tx_queue_full
             ),
         );
         if let Some(line) = stop_view(&mut r) {
@@ -405,6 +405,10 @@ impl Session<'_> {
             stats.max_tick_us,
             driver.gcs.links().counters().rx_bad,
             driver.gcs.links().counters().rx_unsigned,
+        );
+        eprintln!(
+            "autopilot: ground-station queues full: {} received messages dropped, {} replies dropped",
+            c.rx_queue_full, c.tx_queue_full
         );
         let status = r.child.finish(Duration::from_secs(2));
         match end {
@@ -518,8 +522,8 @@ impl Session<'_> {
         let truth = Truth::read(&r.log_dir.join("truth.csv"))?;
         let mut rec = Recorder::default();
         for (t, phase, sp) in &driver.records {
-            if let Some((p, cos_tilt)) = truth.pos_tilt_at(*t) {
-                rec.push(*t, *phase, sp, &p, cos_tilt);
+            if let Some((p, body_z)) = truth.pos_body_z_at(*t) {
+                rec.push(*t, *phase, sp, &p, &body_z);
             }
         }
         if let Some(p) = driver.motors_off_us.and_then(|t| truth.pos_at(t)) {
