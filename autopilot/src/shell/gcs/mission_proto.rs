@@ -28,9 +28,12 @@
 //!   spec's own default (1500 ms, five retries) made an upload through a link
 //!   losing one frame in five stall for seconds per lost frame and fail on a
 //!   few unlucky seeds; 250 ms is also the spec's suggestion for items.
-//! * **Out-of-sequence items** are dropped and the expected one re-requested
-//!   (spec); each re-request counts as a retry, and running out of retries that
-//!   way aborts with MAV_MISSION_INVALID_SEQUENCE.
+//! * **Out-of-sequence items** are dropped. A duplicate of an item already
+//!   stored is ignored (as PX4 does): the link repeated it, and answering it
+//!   would cost the ground station a retry. An item ahead of the request gets
+//!   the expected one re-requested (spec); each such re-request counts as a
+//!   retry, and running out of retries that way aborts with
+//!   MAV_MISSION_INVALID_SEQUENCE.
 //! * **One upload at a time.** MISSION_COUNT from the uploading peer restarts
 //!   its upload; from anyone else it gets MAV_MISSION_DENIED (and a
 //!   STATUSTEXT) while the first upload goes on undisturbed. (PX4 answers
@@ -487,8 +490,16 @@ impl MissionProtocol {
         up.legacy |= legacy;
         up.last_recv_ms = now_ms;
         let expected = len_u16(&up.items);
+        if item.seq < expected && item.mission_type == self.kind {
+            // A duplicate of an item already stored (the link repeated it, or
+            // a re-request crossed the first answer): dropped, nothing sent.
+            // PX4 ignores it too (mavlink_mission.cpp); re-requesting at once
+            // made MAVSDK, which counts every repeated request against its
+            // retry budget, give up on a duplicating link.
+            return None;
+        }
         if item.seq != expected || item.mission_type != self.kind {
-            // Out of sequence (or of another plan type): dropped, re-request.
+            // Ahead of the request (or of another plan type): dropped, re-request.
             self.retry(Retry::WrongSeq, now_ms, out);
             return None;
         }
@@ -1191,14 +1202,15 @@ mod tests {
         p.poll(350, &mut out);
         p.poll(450, &mut out); // 200 ms after item 0: still alive
         assert!(p.upload.is_some());
-        // An out-of-sequence item counts as hearing from the partner too.
+        // A duplicate item counts as hearing from the partner too.
         p.handle(1, &GCS, &item(&list[0]), 500, &mut ok, &mut out);
         p.poll(750, &mut out);
         assert!(p.upload.is_some(), "250 ms after the last item");
         p.handle(1, &GCS, &item(&list[1]), 760, &mut ok, &mut out);
         let ev = p.handle(1, &GCS, &item(&list[2]), 770, &mut ok, &mut out);
         assert!(matches!(ev, Some(MissionEvent::Uploaded { count: 3, .. })));
-        assert_eq!(requests(&out), vec![0, 0, 0, 1, 1, 1, 1, 1, 2]);
+        // (The duplicate of item 0 at 500 ms is not answered.)
+        assert_eq!(requests(&out), vec![0, 0, 0, 1, 1, 1, 1, 2]);
         // Silence for the protocol timeout ends an upload.
         let mut out = Vec::new();
         p.handle(1, &GCS, &count(3), 1000, &mut ok, &mut out);
@@ -1219,8 +1231,8 @@ mod tests {
         p.handle(1, &GCS, &count(3), 0, &mut ok, &mut out);
         p.handle(1, &GCS, &item(&list[0]), 0, &mut ok, &mut out);
         p.handle(1, &GCS, &item(&list[2]), 0, &mut ok, &mut out); // skipped 1
-        p.handle(1, &GCS, &item(&list[0]), 0, &mut ok, &mut out); // duplicate
-        assert_eq!(requests(&out), vec![0, 1, 1, 1]);
+        p.handle(1, &GCS, &item(&list[0]), 0, &mut ok, &mut out); // duplicate: ignored
+        assert_eq!(requests(&out), vec![0, 1, 1]);
         p.handle(1, &GCS, &item(&list[1]), 0, &mut ok, &mut out);
         let ev = p.handle(1, &GCS, &item(&list[2]), 0, &mut ok, &mut out);
         assert!(matches!(ev, Some(MissionEvent::Uploaded { count: 3, .. })));
