@@ -103,17 +103,19 @@ fn armed_but_inert(mut c: SimConfig) -> SimConfig {
 #[test]
 // The digests were recorded before fault injection and re-recorded once when
 // the accelerometer began to feel the floor's impact (these runs lift off and
-// come down); nothing else changed them.
+// come down), and again when the floor began to stand a vehicle resting on it
+// level (issue 12's floor model, commit 3264b88: these runs tip over on the
+// floor); nothing else changed them.
 fn default_output_is_bit_identical_to_before_fault_injection() {
     for (name, cfg, seed, want) in [
         (
             "default",
             SimConfig::default(),
             1,
-            0x5bea_d0ff_167c_1137_u64,
+            0xbab9_64c4_ee89_abb7_u64,
         ),
-        ("gusty", gusty(), 7, 0x78d2_0e41_1349_ece2),
-        ("markers", markers(), 3, 0xaf37_93fa_fb4e_277e),
+        ("gusty", gusty(), 7, 0xe950_263c_b76a_8462),
+        ("markers", markers(), 3, 0x5261_b0b7_6e69_e6fe),
     ] {
         let got = digest(&run(&cfg, seed, 2500));
         assert_eq!(got, want, "{name}: {got:#018x}");
