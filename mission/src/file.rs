@@ -102,16 +102,7 @@ impl MissionFile {
 
     /// Read, parse and validate the mission file at `path`.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, MissionFileError> {
-        let path = path.as_ref();
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| MissionFileError::Io {
-            path: shown.clone(),
-            source,
-        })?;
-        Self::from_toml_str(&text).map_err(|e| MissionFileError::InFile {
-            path: shown,
-            source: Box::new(e),
-        })
+        read_named(path.as_ref(), Self::from_toml_str)
     }
 
     /// Check every value (done by the constructors already).
@@ -170,16 +161,7 @@ impl Mission {
 
     /// Read and parse the mission file at `path`.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, MissionFileError> {
-        let path = path.as_ref();
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| MissionFileError::Io {
-            path: shown.clone(),
-            source,
-        })?;
-        Self::from_toml_str(&text).map_err(|e| MissionFileError::InFile {
-            path: shown,
-            source: Box::new(e),
-        })
+        read_named(path.as_ref(), Self::from_toml_str)
     }
 
     /// The mission's name.
@@ -219,6 +201,22 @@ impl From<MissionFile> for Mission {
     fn from(f: MissionFile) -> Self {
         Mission::Plan(f)
     }
+}
+
+/// Reads the file at `path` and parses it with `parse`; errors name the path.
+fn read_named<T>(
+    path: &Path,
+    parse: impl FnOnce(&str) -> Result<T, MissionFileError>,
+) -> Result<T, MissionFileError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| MissionFileError::Io {
+        path: shown.clone(),
+        source,
+    })?;
+    parse(&text).map_err(|e| MissionFileError::InFile {
+        path: shown,
+        source: Box::new(e),
+    })
 }
 
 /// The missions shipped in `mission/missions/`, as (name, TOML text).
